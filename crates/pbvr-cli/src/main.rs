@@ -1,0 +1,31 @@
+//! `pbvr`: the command line. Each subcommand lives in its own module under
+//! `cmd/`; this file only parses arguments and reports errors in one line.
+
+use clap::{Parser, Subcommand};
+
+mod cmd;
+
+/// Particle-based volume rendering of tetrahedral meshes.
+#[derive(Parser)]
+#[command(name = "pbvr", version, about)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Generate a tetrahedralized block with an analytic field, as binary VTU.
+    Gen(cmd::gen::Args),
+}
+
+fn main() {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Gen(a) => cmd::gen::run(a),
+    };
+    if let Err(e) = result {
+        eprintln!("pbvr: error: {e:#}");
+        std::process::exit(1);
+    }
+}

@@ -1,0 +1,339 @@
+//! Scene files (../shared/SCENE.md): what to draw (mesh, field), how to look
+//! at it (camera, image), the transfer function, and the renderer's knobs in
+//! the optional `pbvr` block. Parsing is strict: unknown keys and bad values
+//! are errors naming the key.
+
+pub mod camera;
+pub mod presets;
+pub mod tf;
+
+use crate::error::{Error, Result};
+use camera::{Camera, Projection};
+use glam::DVec3;
+use serde_json::{Map, Value};
+use std::path::{Path, PathBuf};
+use tf::TransferFunction;
+
+/// Which particle density the renderer uses.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Mode {
+    /// The paper's: p_cell = V_cell / V_grid · p_max, kept with probability = opacity.
+    Paper,
+    /// Density that converges to the emission–absorption integral.
+    Physical,
+}
+
+/// The renderer's knobs (`pbvr` block); every key optional.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PbvrSettings {
+    /// p_max of Eq. 1; its presence selects paper mode by default.
+    pub particles: Option<u64>,
+    /// l: each pixel holds l × l subpixels.
+    pub subpixel_level: u32,
+    /// Seed of the counter-based random streams.
+    pub seed: u32,
+    /// Repetitions with independent streams, averaged.
+    pub ensembles: u32,
+    /// Depth layers per subpixel (3D superimposing); 1 = nearest particle only.
+    pub layers: u32,
+    /// Weight subpixels by ζ = (zmax − z)/(zmax − zmin).
+    pub depth_enhancement: bool,
+    /// Paper mode: cells whose mean opacity is below this are skipped.
+    pub skip_threshold: f64,
+    /// Explicit mode; `None` picks paper when `particles` is given.
+    pub mode: Option<Mode>,
+    /// Draw non-finite field values as transparent instead of refusing.
+    pub nonfinite_transparent: bool,
+}
+
+impl Default for PbvrSettings {
+    fn default() -> Self {
+        PbvrSettings {
+            particles: None,
+            subpixel_level: 3,
+            seed: 1,
+            ensembles: 1,
+            layers: 1,
+            depth_enhancement: false,
+            skip_threshold: 1e-3,
+            mode: None,
+            nonfinite_transparent: false,
+        }
+    }
+}
+
+impl PbvrSettings {
+    /// The mode in effect: explicit, else paper when `particles` is given.
+    pub fn effective_mode(&self) -> Mode {
+        self.mode.unwrap_or(if self.particles.is_some() { Mode::Paper } else { Mode::Physical })
+    }
+}
+
+/// A parsed scene.
+#[derive(Clone, Debug)]
+pub struct Scene {
+    /// Mesh path, resolved against the scene file's folder.
+    pub mesh: PathBuf,
+    /// Name of the field to draw.
+    pub field: String,
+    /// Camera (clipping range not yet fitted to the mesh).
+    pub camera: Camera,
+    /// Background colour, RGB in 0..1.
+    pub background: [f64; 3],
+    /// Colour and opacity of the scalar.
+    pub transfer_function: TransferFunction,
+    /// Renderer knobs.
+    pub pbvr: PbvrSettings,
+}
+
+fn obj<'a>(v: &'a Value, key: &str) -> Result<&'a Map<String, Value>> {
+    v.as_object().ok_or_else(|| Error::scene(key, "must be an object"))
+}
+
+fn check_keys(m: &Map<String, Value>, prefix: &str, allowed: &[&str]) -> Result<()> {
+    for k in m.keys() {
+        if !allowed.contains(&k.as_str()) {
+            let key = if prefix.is_empty() { k.clone() } else { format!("{prefix}.{k}") };
+            return Err(Error::scene(&key, format!("unknown key (allowed: {})", allowed.join(", "))));
+        }
+    }
+    Ok(())
+}
+
+fn get<'a>(m: &'a Map<String, Value>, prefix: &str, k: &str) -> Result<&'a Value> {
+    m.get(k).ok_or_else(|| Error::scene(&join(prefix, k), "missing"))
+}
+
+fn join(prefix: &str, k: &str) -> String {
+    if prefix.is_empty() {
+        k.to_string()
+    } else {
+        format!("{prefix}.{k}")
+    }
+}
+
+fn num(v: &Value, key: &str) -> Result<f64> {
+    match v.as_f64() {
+        Some(x) if x.is_finite() => Ok(x),
+        _ => Err(Error::scene(key, format!("must be a finite number, got {v}"))),
+    }
+}
+
+fn nums(v: &Value, key: &str) -> Result<Vec<f64>> {
+    let a = v.as_array().ok_or_else(|| Error::scene(key, "must be an array of numbers"))?;
+    a.iter().enumerate().map(|(i, x)| num(x, &format!("{key}[{i}]"))).collect()
+}
+
+fn vec3(v: &Value, key: &str) -> Result<[f64; 3]> {
+    let a = nums(v, key)?;
+    <[f64; 3]>::try_from(a.as_slice()).map_err(|_| Error::scene(key, format!("needs 3 numbers, got {}", a.len())))
+}
+
+fn uint(v: &Value, key: &str, lo: u64, hi: u64) -> Result<u64> {
+    match v.as_u64() {
+        Some(x) if (lo..=hi).contains(&x) => Ok(x),
+        _ => Err(Error::scene(key, format!("must be an integer in {lo}..={hi}, got {v}"))),
+    }
+}
+
+fn boolean(v: &Value, key: &str) -> Result<bool> {
+    v.as_bool().ok_or_else(|| Error::scene(key, format!("must be true or false, got {v}")))
+}
+
+impl Scene {
+    /// Reads and parses a scene file; the mesh path is resolved against its folder
+    /// and must exist.
+    pub fn load(path: &Path) -> Result<Scene> {
+        let text = std::fs::read_to_string(path).map_err(|e| Error::Io { path: path.to_path_buf(), source: e })?;
+        let base = path.parent().unwrap_or(Path::new("."));
+        let scene = Scene::parse(&text, base)?;
+        if !scene.mesh.is_file() {
+            return Err(Error::scene("mesh", format!("file not found: {}", scene.mesh.display())));
+        }
+        Ok(scene)
+    }
+
+    /// Parses scene JSON; a relative mesh path is joined to `base` (not checked here).
+    pub fn parse(text: &str, base: &Path) -> Result<Scene> {
+        let root: Value =
+            serde_json::from_str(text).map_err(|e| Error::scene("(file)", format!("not valid JSON: {e}")))?;
+        let r = obj(&root, "(root)")?;
+        check_keys(r, "", &["mesh", "field", "camera", "image", "transfer_function", "colormap", "pbvr"])?;
+        let mesh = get(r, "", "mesh")?.as_str().ok_or_else(|| Error::scene("mesh", "must be a string"))?;
+        let field = get(r, "", "field")?.as_str().ok_or_else(|| Error::scene("field", "must be a string"))?;
+        if field.is_empty() {
+            return Err(Error::scene("field", "must not be empty"));
+        }
+
+        let im = obj(get(r, "", "image")?, "image")?;
+        check_keys(im, "image", &["width", "height", "background"])?;
+        let width = uint(get(im, "image", "width")?, "image.width", 1, 16384)? as u32;
+        let height = uint(get(im, "image", "height")?, "image.height", 1, 16384)? as u32;
+        let background = match im.get("background") {
+            Some(v) => {
+                let b = vec3(v, "image.background")?;
+                if b.iter().any(|c| !(0.0..=1.0).contains(c)) {
+                    return Err(Error::scene("image.background", "components must be in 0..1"));
+                }
+                b
+            }
+            None => [0.0; 3],
+        };
+
+        let c = obj(get(r, "", "camera")?, "camera")?;
+        check_keys(c, "camera", &["position", "focal_point", "view_up", "view_angle", "parallel_scale"])?;
+        let position = vec3(get(c, "camera", "position")?, "camera.position")?;
+        let focal = vec3(get(c, "camera", "focal_point")?, "camera.focal_point")?;
+        let up = match c.get("view_up") {
+            Some(v) => vec3(v, "camera.view_up")?,
+            None => [0.0, 1.0, 0.0],
+        };
+        let projection = match (c.get("view_angle"), c.get("parallel_scale")) {
+            (Some(_), Some(_)) => {
+                return Err(Error::scene("camera.parallel_scale", "give either view_angle or parallel_scale, not both"))
+            }
+            (None, Some(v)) => Projection::Orthographic { parallel_scale: num(v, "camera.parallel_scale")? },
+            (Some(v), None) => Projection::Perspective { view_angle: num(v, "camera.view_angle")? },
+            (None, None) => Projection::Perspective { view_angle: 30.0 },
+        };
+        let camera =
+            Camera::new(DVec3::from(position), DVec3::from(focal), DVec3::from(up), projection, width, height)?;
+
+        let t = obj(get(r, "", "transfer_function")?, "transfer_function")?;
+        check_keys(t, "transfer_function", &["range", "rgb_points", "opacity_points", "unit_distance", "colormap"])?;
+        let range = nums(get(t, "transfer_function", "range")?, "transfer_function.range")?;
+        let range: [f64; 2] = <[f64; 2]>::try_from(range.as_slice())
+            .map_err(|_| Error::scene("transfer_function.range", "needs [min, max]"))?;
+        if range[0] >= range[1] {
+            return Err(Error::scene("transfer_function.range", format!("min must be < max, got {range:?}")));
+        }
+        let colormap = t.get("colormap").or(r.get("colormap"));
+        let rgb_points = match (t.get("rgb_points"), colormap) {
+            (Some(v), None) => {
+                let k = "transfer_function.rgb_points";
+                let a = nums(v, k)?;
+                if a.is_empty() || a.len() % 4 != 0 {
+                    return Err(Error::scene(k, "needs groups of 4 numbers: x, r, g, b"));
+                }
+                a.chunks_exact(4).map(|q| (q[0], [q[1], q[2], q[3]])).collect()
+            }
+            (None, Some(v)) => {
+                let name = v.as_str().ok_or_else(|| Error::scene("colormap", "must be a preset name"))?;
+                presets::lookup(name)
+                    .ok_or_else(|| {
+                        Error::scene(
+                            "colormap",
+                            format!("unknown preset '{name}' (have {})", presets::names().join(", ")),
+                        )
+                    })?
+                    .scaled_to(range)
+            }
+            (Some(_), Some(_)) => return Err(Error::scene("colormap", "give either rgb_points or colormap, not both")),
+            (None, None) => return Err(Error::scene("transfer_function.rgb_points", "missing (or give colormap)")),
+        };
+        let k = "transfer_function.opacity_points";
+        let a = nums(get(t, "transfer_function", "opacity_points")?, k)?;
+        if a.is_empty() || a.len() % 2 != 0 {
+            return Err(Error::scene(k, "needs pairs of numbers: x, a"));
+        }
+        let opacity_points = a.chunks_exact(2).map(|q| (q[0], q[1])).collect();
+        let unit_distance = match t.get("unit_distance") {
+            Some(v) => num(v, "transfer_function.unit_distance")?,
+            None => 1.0,
+        };
+        let transfer_function = TransferFunction::new(range, rgb_points, opacity_points, unit_distance)?;
+
+        let mut pbvr = PbvrSettings::default();
+        if let Some(v) = r.get("pbvr") {
+            let p = obj(v, "pbvr")?;
+            check_keys(
+                p,
+                "pbvr",
+                &[
+                    "particles",
+                    "subpixel_level",
+                    "seed",
+                    "ensembles",
+                    "layers",
+                    "depth_enhancement",
+                    "skip_threshold",
+                    "mode",
+                    "nonfinite_transparent",
+                ],
+            )?;
+            if let Some(v) = p.get("particles") {
+                pbvr.particles = Some(uint(v, "pbvr.particles", 1, 1 << 40)?);
+            }
+            if let Some(v) = p.get("subpixel_level") {
+                pbvr.subpixel_level = uint(v, "pbvr.subpixel_level", 1, 16)? as u32;
+            }
+            if let Some(v) = p.get("seed") {
+                pbvr.seed = uint(v, "pbvr.seed", 0, u32::MAX as u64)? as u32;
+            }
+            if let Some(v) = p.get("ensembles") {
+                pbvr.ensembles = uint(v, "pbvr.ensembles", 1, 65536)? as u32;
+            }
+            if let Some(v) = p.get("layers") {
+                pbvr.layers = uint(v, "pbvr.layers", 1, 64)? as u32;
+            }
+            if let Some(v) = p.get("depth_enhancement") {
+                pbvr.depth_enhancement = boolean(v, "pbvr.depth_enhancement")?;
+            }
+            if let Some(v) = p.get("nonfinite_transparent") {
+                pbvr.nonfinite_transparent = boolean(v, "pbvr.nonfinite_transparent")?;
+            }
+            if let Some(v) = p.get("skip_threshold") {
+                let x = num(v, "pbvr.skip_threshold")?;
+                if !(0.0..=1.0).contains(&x) {
+                    return Err(Error::scene("pbvr.skip_threshold", "must be in 0..1"));
+                }
+                pbvr.skip_threshold = x;
+            }
+            if let Some(v) = p.get("mode") {
+                pbvr.mode = Some(match v.as_str() {
+                    Some("paper") => Mode::Paper,
+                    Some("physical") => Mode::Physical,
+                    _ => return Err(Error::scene("pbvr.mode", format!("must be \"paper\" or \"physical\", got {v}"))),
+                });
+            }
+        }
+        Ok(Scene { mesh: base.join(mesh), field: field.to_string(), camera, background, transfer_function, pbvr })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const GOOD: &str = r#"{"mesh": "m.vtu", "field": "f",
+      "camera": {"position": [0,0,5], "focal_point": [0,0,0], "view_up": [0,1,0], "view_angle": 30},
+      "image": {"width": 64, "height": 48},
+      "transfer_function": {"range": [0, 1], "rgb_points": [0, 0,0,1, 1, 1,0,0],
+         "opacity_points": [0, 0, 1, 0.5], "unit_distance": 0.1},
+      "pbvr": {"particles": 1000, "subpixel_level": 2}}"#;
+
+    #[test]
+    fn parses_and_defaults() {
+        let s = Scene::parse(GOOD, Path::new("/d")).unwrap();
+        assert_eq!(s.mesh, Path::new("/d/m.vtu"));
+        assert_eq!(s.pbvr.subpixel_level, 2);
+        assert_eq!(s.pbvr.effective_mode(), Mode::Paper);
+        assert_eq!(s.pbvr.seed, 1);
+    }
+
+    #[test]
+    fn errors_name_the_key() {
+        let cases = [
+            (GOOD.replace("\"view_up\"", "\"viewup\""), "camera.viewup"),
+            (GOOD.replace("\"range\": [0, 1]", "\"range\": [1, 1]"), "transfer_function.range"),
+            (GOOD.replace("\"width\": 64", "\"width\": -3"), "image.width"),
+            (GOOD.replace("\"subpixel_level\": 2", "\"subpixel_level\": 2, \"bogus\": 1"), "pbvr.bogus"),
+            (GOOD.replace("\"field\": \"f\",", ""), "field"),
+        ];
+        for (text, key) in cases {
+            let e = Scene::parse(&text, Path::new(".")).unwrap_err().to_string();
+            assert!(e.contains(&format!("'{key}'")), "{key}: {e}");
+        }
+    }
+}
