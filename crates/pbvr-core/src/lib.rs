@@ -2,11 +2,15 @@
 //! meshes, after the paper's pipeline: load (`io`) → prepare (`mesh`, per-cell
 //! volumes and opacity) → sample → project → resolve. No GPU dependency.
 
+#![allow(clippy::neg_cmp_op_on_partial_ord)] // `!(x > 0.0)` deliberately rejects NaN too
+#![allow(clippy::needless_range_loop)] // xyz loops index several arrays at once
 pub mod error;
 pub mod gen;
 pub mod mesh;
+pub mod picture;
 pub mod scene;
 
 pub use error::{Error, Result};
 pub use mesh::{Field, Location, Mesh};
+pub use picture::Picture;
 pub use scene::Scene;
