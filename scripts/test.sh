@@ -1,0 +1,28 @@
+#!/usr/bin/env bash
+# The project's test command (README "Tests"): installs what the tests need
+# when it is missing, then runs formatting, lints and the whole test suite.
+# Tests read the shared datasets in ../shared (beside the checkout).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+if ! command -v cargo >/dev/null 2>&1; then
+    echo "scripts/test.sh: cargo not found: install Rust with rustup (https://rustup.rs)" >&2
+    exit 1
+fi
+# rustfmt and clippy come with rustup's default profile; add them if this toolchain lacks them.
+for c in rustfmt clippy; do
+    if ! cargo "${c/rustfmt/fmt}" --version >/dev/null 2>&1; then
+        rustup component add "$c"
+    fi
+done
+if [ ! -d ../shared/datasets ]; then
+    echo "scripts/test.sh: ../shared/datasets not found: the tests compare against its files and facts.json" >&2
+    exit 1
+fi
+
+echo "== cargo fmt --check"
+cargo fmt --all -- --check
+echo "== cargo clippy"
+cargo clippy --workspace --all-targets --locked -- -D warnings
+echo "== cargo test"
+cargo test --workspace --locked
