@@ -8,9 +8,16 @@ pub mod error;
 pub mod gen;
 pub mod mesh;
 pub mod picture;
+pub mod prepare;
+pub mod render;
+pub mod resolve;
+pub mod rng;
+pub mod sample;
 pub mod scene;
+pub mod splat;
 
 pub use error::{Error, Result};
 pub use mesh::{Field, Location, Mesh};
 pub use picture::Picture;
+pub use render::{render, RenderOptions, RenderStats};
 pub use scene::Scene;

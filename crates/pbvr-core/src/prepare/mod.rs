@@ -1,0 +1,318 @@
+//! Per-frame preparation (before any particle exists): the subpixel view
+//! ([`View`]), the scalar source ([`Scalars`]), and the per-cell plan
+//! ([`Plan`]): which cells are sampled, how many candidates each draws in
+//! expectation, and the factor its candidates are accepted with. Stochastic
+//! rounding of the counts and their prefix sum are per ensemble ([`Plan::offsets`]).
+//!
+//! Densities (see docs/rendering.md):
+//! - paper: p_cell = V_cell / V_grid · p_max (Eq. 1), accept with probability a(s);
+//!   cells whose mean opacity over their scalar interval is below `skip_threshold` are skipped;
+//! - physical: ρ = τ / A⊥ with A⊥ = s² (orthographic, s = 2·parallel_scale/(H·l)) or
+//!   A⊥ = c² z³ / r (perspective, c = 2 tan(view_angle/2)/(H·l)); candidates at the cell's
+//!   bound ρ_max, accepted with ρ(x)/ρ_max.
+
+pub mod lut;
+
+use crate::error::{Error, Result};
+use crate::mesh::{Field, Location, Mesh};
+use crate::rng::{particle_words, unit, CELL_STREAM};
+use crate::scene::camera::{Camera, Projection};
+use crate::scene::tf::TransferFunction;
+use crate::scene::Mode;
+use glam::{DMat4, DVec3, DVec4};
+use rayon::prelude::*;
+
+pub use lut::Lut;
+
+/// Most candidates one render may draw (all ensembles together): about an hour of CPU time.
+pub const MAX_CANDIDATES: f64 = 1e11;
+
+/// Fraction of the far depth below which the near plane is put when the mesh reaches the eye.
+pub const NEAR_FRACTION: f64 = 1e-3;
+
+/// Perspective constants in subpixel units.
+#[derive(Clone, Copy, Debug)]
+pub struct Perspective {
+    /// Subpixel x of the view axis (W·l/2).
+    pub cx: f64,
+    /// Subpixel y of the view axis (H·l/2).
+    pub cy: f64,
+    /// c = 2 tan(view_angle/2)/(H·l): a subpixel's side at depth 1.
+    pub c: f64,
+    /// r/z at the image corners: the largest r/z of anything on screen.
+    pub g_corner: f64,
+}
+
+/// The camera in subpixel units, as the sampler uses it.
+#[derive(Clone, Copy, Debug)]
+pub struct View {
+    /// World → (X·w, Y·w, z, w) with X, Y subpixel coordinates and z the view depth (affine).
+    pub m: DMat4,
+    /// Subpixel level l.
+    pub level: u32,
+    /// Subpixels across (W·l).
+    pub width: u32,
+    /// Subpixels down (H·l).
+    pub height: u32,
+    /// Particles nearer than this view depth are clipped: max(fitted near, NEAR_FRACTION · far).
+    pub z_near: f64,
+    /// `Some` for a perspective camera.
+    pub perspective: Option<Perspective>,
+    /// Orthographic subpixel side s = 2·parallel_scale/(H·l) (unused for perspective).
+    pub ortho_side: f64,
+}
+
+impl View {
+    /// The view of a camera whose clipping range is already fitted to the mesh.
+    pub fn new(camera: &Camera, level: u32) -> View {
+        let p = camera.pixel_matrix();
+        let l = level as f64;
+        let f = camera.frame().forward;
+        let zrow = DVec4::new(f.x, f.y, f.z, -f.dot(camera.position));
+        let m = DMat4::from_cols(p.row(0) * l, p.row(1) * l, zrow, p.row(3)).transpose();
+        let (w, h) = (camera.width as f64, camera.height as f64);
+        let perspective = camera.tan_half_angle().map(|th| {
+            let g_corner = (1.0 + th * th * (1.0 + camera.aspect() * camera.aspect())).sqrt();
+            Perspective { cx: 0.5 * w * l, cy: 0.5 * h * l, c: 2.0 * th / (h * l), g_corner }
+        });
+        let ortho_side = match camera.projection {
+            Projection::Orthographic { parallel_scale } => 2.0 * parallel_scale / (h * l),
+            Projection::Perspective { .. } => 0.0,
+        };
+        let far = if camera.far.is_finite() { camera.far } else { 0.0 };
+        View {
+            m,
+            level,
+            width: camera.width * level,
+            height: camera.height * level,
+            z_near: camera.near.max(NEAR_FRACTION * far),
+            perspective,
+            ortho_side,
+        }
+    }
+
+    /// (X, Y, z): subpixel coordinates and view depth of a world point (X, Y meaningless for z ≤ 0).
+    pub fn project(&self, p: DVec3) -> (f64, f64, f64) {
+        let h = self.m * p.extend(1.0);
+        (h.x / h.w, h.y / h.w, h.z)
+    }
+}
+
+/// The scalar the particles carry: point data (interpolated) or cell data (constant per cell).
+#[derive(Clone, Copy, Debug)]
+pub enum Scalars<'a> {
+    /// One value per point.
+    Point(&'a [f32]),
+    /// One value per tetrahedron.
+    Cell(&'a [f32]),
+}
+
+impl<'a> Scalars<'a> {
+    /// Checks that `field` is a scalar and finite (or that non-finite values may be transparent).
+    pub fn of(field: &'a Field, nonfinite_transparent: bool) -> Result<Scalars<'a>> {
+        if field.components != 1 {
+            return Err(Error::Refused(format!(
+                "field '{}' has {} components; draw '{}_magnitude' or '{}_0' instead",
+                field.name, field.components, field.name, field.name
+            )));
+        }
+        if field.nonfinite > 0 && !nonfinite_transparent {
+            return Err(Error::Refused(format!(
+                "field '{}' has {} non-finite values (set pbvr.nonfinite_transparent to draw them transparent)",
+                field.name, field.nonfinite
+            )));
+        }
+        Ok(match field.location {
+            Location::Point => Scalars::Point(&field.values),
+            Location::Cell => Scalars::Cell(&field.values),
+        })
+    }
+
+    /// The scalar at the 4 vertices of tetrahedron `cell` (equal for cell data).
+    #[inline]
+    pub fn at(&self, mesh: &Mesh, cell: usize) -> [f32; 4] {
+        match self {
+            Scalars::Point(v) => mesh.tets[cell].map(|i| v[i as usize]),
+            Scalars::Cell(v) => [v[cell]; 4],
+        }
+    }
+}
+
+/// Counts of cells by what preparation decided.
+#[derive(Clone, Copy, Debug, Default, serde::Serialize)]
+pub struct PrepareStats {
+    /// Tetrahedra in the mesh.
+    pub cells_total: u64,
+    /// Cells that draw candidates.
+    pub cells_sampled: u64,
+    /// Cells skipped as transparent (physical: τ_max = 0; paper: mean opacity below the threshold)
+    /// or touching a non-finite value.
+    pub cells_skipped: u64,
+    /// Cells skipped because they lie off-screen or entirely before the near plane.
+    pub cells_culled: u64,
+    /// Cells crossing the near plane (their part before it is clipped).
+    pub cells_near_clipped: u64,
+}
+
+/// Which cells to sample and how.
+#[derive(Clone, Debug)]
+pub struct Plan {
+    /// Mode the densities follow.
+    pub mode: Mode,
+    /// Indices of the sampled tetrahedra.
+    pub cells: Vec<u32>,
+    /// Expected candidates per sampled cell (before stochastic rounding).
+    pub expected: Vec<f64>,
+    /// Per sampled cell: paper 1; physical orthographic 1/τ_max; perspective z_min²/(τ_max·g_max)
+    /// (the acceptance is then τ(s)·k, resp. τ(s)·k·(r/z)/z²).
+    pub accept: Vec<f32>,
+    /// What happened to the cells.
+    pub stats: PrepareStats,
+    /// Σ expected.
+    pub expected_total: f64,
+}
+
+enum Decision {
+    Sample(f64, f32),
+    Skip,
+    Cull,
+}
+
+impl Plan {
+    /// Plans one frame. `particles` is p_max for paper mode (ignored in physical mode).
+    pub fn new(
+        mesh: &Mesh,
+        scalars: Scalars,
+        tf: &TransferFunction,
+        view: &View,
+        mode: Mode,
+        particles: u64,
+        skip_threshold: f64,
+    ) -> Result<Plan> {
+        if mode == Mode::Paper && !(particles > 0 && (particles as f64) <= MAX_CANDIDATES) {
+            return Err(Error::Refused(format!("particles must be in 1..={MAX_CANDIDATES:e}, got {particles}")));
+        }
+        let per_volume = particles as f64 / mesh.total_volume;
+        let decide = |c: usize| -> (Decision, bool) {
+            let s = scalars.at(mesh, c);
+            if s.iter().any(|v| !v.is_finite()) {
+                return (Decision::Skip, false);
+            }
+            let lo = s.iter().copied().fold(f32::INFINITY, f32::min) as f64;
+            let hi = s.iter().copied().fold(f32::NEG_INFINITY, f32::max) as f64;
+            let pts = mesh.tets[c].map(|i| mesh.point(i));
+            let proj = pts.map(|p| view.project(DVec3::from(p)));
+            let zmin = proj.iter().map(|q| q.2).fold(f64::INFINITY, f64::min);
+            let zmax = proj.iter().map(|q| q.2).fold(f64::NEG_INFINITY, f64::max);
+            if zmax < view.z_near {
+                return (Decision::Cull, false);
+            }
+            let clipped = zmin < view.z_near;
+            if !clipped {
+                let (w, h) = (view.width as f64, view.height as f64);
+                let off = proj.iter().all(|q| q.0 < 0.0)
+                    || proj.iter().all(|q| q.0 >= w)
+                    || proj.iter().all(|q| q.1 < 0.0)
+                    || proj.iter().all(|q| q.1 >= h);
+                if off {
+                    return (Decision::Cull, false);
+                }
+            }
+            let volume = mesh.volumes[c] as f64;
+            let d = match mode {
+                Mode::Paper => {
+                    if tf.mean_opacity_in(lo, hi) < skip_threshold {
+                        Decision::Skip
+                    } else {
+                        Decision::Sample(volume * per_volume, 1.0)
+                    }
+                }
+                Mode::Physical => {
+                    let tau = -(1.0 - tf.max_opacity_in(lo, hi)).ln() / tf.unit_distance;
+                    if !(tau > 0.0) {
+                        Decision::Skip
+                    } else {
+                        match view.perspective {
+                            None => {
+                                let s2 = view.ortho_side * view.ortho_side;
+                                Decision::Sample(volume * tau / s2, (1.0 / tau) as f32)
+                            }
+                            Some(p) => {
+                                let z0 = zmin.max(view.z_near);
+                                let g = if clipped {
+                                    p.g_corner
+                                } else {
+                                    proj.iter()
+                                        .map(|q| {
+                                            let (u, v) = ((q.0 - p.cx) * p.c, (q.1 - p.cy) * p.c);
+                                            (1.0 + u * u + v * v).sqrt()
+                                        })
+                                        .fold(1.0, f64::max)
+                                        .min(p.g_corner)
+                                };
+                                let rho = tau * g / (p.c * p.c * z0 * z0);
+                                Decision::Sample(volume * rho, (z0 * z0 / (tau * g)) as f32)
+                            }
+                        }
+                    }
+                }
+            };
+            (d, clipped)
+        };
+        let decisions: Vec<(u32, Decision, bool)> = (0..mesh.tets.len())
+            .into_par_iter()
+            .map(|c| {
+                let (d, clipped) = decide(c);
+                (c as u32, d, clipped)
+            })
+            .collect();
+        let mut stats = PrepareStats { cells_total: mesh.tets.len() as u64, ..Default::default() };
+        let (mut cells, mut expected, mut accept) = (Vec::new(), Vec::new(), Vec::new());
+        let mut total = 0.0;
+        for (c, d, clipped) in decisions {
+            match d {
+                Decision::Sample(e, k) if e > 0.0 => {
+                    if !(e < (CELL_STREAM - 1) as f64) {
+                        return Err(Error::Refused(format!(
+                            "cell {c} would need {e:.3e} candidates (at most {} per cell); \
+                             the camera is too close or the opacity too high for this subpixel level",
+                            CELL_STREAM - 1
+                        )));
+                    }
+                    stats.cells_sampled += 1;
+                    stats.cells_near_clipped += clipped as u64;
+                    cells.push(c);
+                    expected.push(e);
+                    accept.push(k);
+                    total += e;
+                }
+                Decision::Sample(..) | Decision::Skip => stats.cells_skipped += 1,
+                Decision::Cull => stats.cells_culled += 1,
+            }
+        }
+        Ok(Plan { mode, cells, expected, accept, stats, expected_total: total })
+    }
+
+    /// Prefix sum of the stochastically rounded counts for `ensemble`: `offsets[i]..offsets[i+1]`
+    /// are the candidates of sampled cell `i` (one hash per cell decides the fractional part).
+    pub fn offsets(&self, seed: u32, ensemble: u32) -> Vec<u64> {
+        let counts: Vec<u64> = self
+            .cells
+            .par_iter()
+            .zip(self.expected.par_iter())
+            .map(|(&c, &e)| {
+                let fl = e.floor();
+                let u = unit(particle_words(seed, c, ensemble, CELL_STREAM)[0]) as f64;
+                fl as u64 + ((u < e - fl) as u64)
+            })
+            .collect();
+        let mut offsets = Vec::with_capacity(counts.len() + 1);
+        let mut acc = 0u64;
+        offsets.push(0);
+        for n in counts {
+            acc += n;
+            offsets.push(acc);
+        }
+        offsets
+    }
+}

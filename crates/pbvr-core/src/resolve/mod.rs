@@ -1,0 +1,69 @@
+//! Resolve (paper §3.3): a pixel is the mean of its l × l subpixels, each the
+//! colour of its particle's scalar (looked up now, so the colour map can change
+//! without new particles) or the background when empty. With depth
+//! enhancement each occupied subpixel is blended towards the background by
+//! ζ = (z_max − z)/(z_max − z_min) over the pixel's occupied subpixels
+//! (colour ζ·c + (1 − ζ)·background: the nearest keeps its colour, the farthest
+//! becomes background; ζ = 1 when all depths are equal). Ensembles are averaged
+//! in linear f32 before the 8-bit conversion.
+
+use crate::prepare::Lut;
+use crate::splat::{unpack, SplatBuffer, EMPTY};
+use rayon::prelude::*;
+
+/// Resolves `buffer` (subpixel level `level`) and adds `weight` × the result into
+/// `acc` (row-major, W × H).
+pub fn resolve_into(
+    buffer: &SplatBuffer,
+    level: u32,
+    colors: &Lut<3>,
+    background: [f32; 3],
+    depth_enhancement: bool,
+    weight: f32,
+    acc: &mut [[f32; 3]],
+) {
+    let l = level as usize;
+    let w = buffer.width as usize / l;
+    let norm = weight / (l * l) as f32;
+    acc.par_chunks_mut(w).enumerate().for_each(|(py, row)| {
+        for (px, out) in row.iter_mut().enumerate() {
+            let (mut zmin, mut zmax) = (f32::INFINITY, 0.0f32);
+            if depth_enhancement {
+                for sy in 0..l {
+                    for sx in 0..l {
+                        let k = buffer.get((px * l + sx) as u32, (py * l + sy) as u32);
+                        if k != EMPTY {
+                            let z = unpack(k).0;
+                            zmin = zmin.min(z);
+                            zmax = zmax.max(z);
+                        }
+                    }
+                }
+            }
+            let mut sum = [0.0f32; 3];
+            for sy in 0..l {
+                for sx in 0..l {
+                    let k = buffer.get((px * l + sx) as u32, (py * l + sy) as u32);
+                    let c = if k == EMPTY {
+                        background
+                    } else {
+                        let (z, s) = unpack(k);
+                        let c = colors.eval(s);
+                        if depth_enhancement && zmax > zmin {
+                            let zeta = (zmax - z) / (zmax - zmin);
+                            std::array::from_fn(|i| zeta * c[i] + (1.0 - zeta) * background[i])
+                        } else {
+                            c
+                        }
+                    };
+                    for i in 0..3 {
+                        sum[i] += c[i];
+                    }
+                }
+            }
+            for i in 0..3 {
+                out[i] += norm * sum[i];
+            }
+        }
+    });
+}

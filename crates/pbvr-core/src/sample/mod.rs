@@ -1,0 +1,323 @@
+//! Particle generation (paper §3.1) streamed into the splat: for every
+//! candidate of every sampled cell, four random words from the counter-based
+//! hash give a uniform position by Rocchini's cube folding, the scalar by
+//! barycentric interpolation, and the acceptance test (paper: a(s); physical:
+//! ρ(x)/ρ_max). Accepted particles are projected by interpolating the cell's
+//! four homogeneous subpixel coordinates (exact for perspective) and splatted.
+//! Work is split into fixed-size chunks of the candidate prefix sum, so one
+//! large cell is shared among threads; nothing is stored per particle.
+
+use crate::mesh::Mesh;
+use crate::prepare::{Lut, Plan, Scalars, View};
+use crate::rng::{particle_words, unit};
+use crate::scene::Mode;
+use crate::splat::{pack, Batch, Splat, SplatBuffer};
+use glam::{DVec3, Vec4};
+use rayon::prelude::*;
+
+/// Candidates per work chunk.
+pub const CHUNK: u64 = 1 << 16;
+
+/// Rocchini & Cignoni (2000) cube folding: three uniforms in the unit cube to
+/// barycentric weights (of vertices 1, 2, 3; vertex 0 gets the rest) uniform in the tetrahedron.
+#[inline(always)]
+pub fn fold(mut s: f32, mut t: f32, mut u: f32) -> [f32; 3] {
+    if s + t > 1.0 {
+        s = 1.0 - s;
+        t = 1.0 - t;
+    }
+    if t + u > 1.0 {
+        let tmp = u;
+        u = 1.0 - s - t;
+        t = 1.0 - tmp;
+    } else if s + t + u > 1.0 {
+        let tmp = u;
+        u = s + t + u - 1.0;
+        s = 1.0 - t - tmp;
+    }
+    [s, t, u]
+}
+
+/// Particle counts of one pass.
+#[derive(Clone, Copy, Debug, Default, serde::Serialize)]
+pub struct SampleStats {
+    /// Candidates generated.
+    pub candidates: u64,
+    /// Candidates kept by the rejection test (and not clipped by the near plane).
+    pub accepted: u64,
+    /// Accepted particles that landed on the screen and were splatted.
+    pub drawn: u64,
+}
+
+impl std::ops::Add for SampleStats {
+    type Output = SampleStats;
+    fn add(self, o: SampleStats) -> SampleStats {
+        SampleStats {
+            candidates: self.candidates + o.candidates,
+            accepted: self.accepted + o.accepted,
+            drawn: self.drawn + o.drawn,
+        }
+    }
+}
+
+/// What the sampler needs besides the plan.
+pub struct Sampler<'a> {
+    /// The mesh.
+    pub mesh: &'a Mesh,
+    /// Its scalar.
+    pub scalars: Scalars<'a>,
+    /// Subpixel view.
+    pub view: &'a View,
+    /// Paper: opacity a(s); physical: extinction τ(s).
+    pub weight: &'a Lut<1>,
+    /// Seed of the random streams.
+    pub seed: u32,
+}
+
+/// One cell's constants in f32: homogeneous coordinates of vertex 0 and the edges to 1..3, scalars.
+struct CellGeom {
+    h0: Vec4,
+    e: [Vec4; 3],
+    s0: f32,
+    ds: [f32; 3],
+    k: f32,
+}
+
+impl CellGeom {
+    /// The scalar at barycentric weights `b` (of vertices 1..3).
+    #[inline(always)]
+    fn scalar(&self, b: [f32; 3]) -> f32 {
+        self.s0 + b[0] * self.ds[0] + b[1] * self.ds[1] + b[2] * self.ds[2]
+    }
+
+    /// (X·w, Y·w, z, w) at barycentric weights `b`.
+    #[inline(always)]
+    fn homogeneous(&self, b: [f32; 3]) -> Vec4 {
+        self.h0 + self.e[0] * b[0] + self.e[1] * b[1] + self.e[2] * b[2]
+    }
+}
+
+const PAPER: u8 = 0;
+const ORTHO: u8 = 1;
+const PERSP: u8 = 2;
+
+impl Sampler<'_> {
+    fn geom(&self, cell: u32, k: f32) -> CellGeom {
+        let t = self.mesh.tets[cell as usize];
+        let h = t.map(|i| (self.view.m * DVec3::from(self.mesh.point(i)).extend(1.0)).as_vec4());
+        let s = self.scalars.at(self.mesh, cell as usize);
+        CellGeom {
+            h0: h[0],
+            e: [h[1] - h[0], h[2] - h[0], h[3] - h[0]],
+            s0: s[0],
+            ds: [s[1] - s[0], s[2] - s[0], s[3] - s[0]],
+            k,
+        }
+    }
+
+    #[inline(always)]
+    fn run_cell<const KIND: u8>(
+        &self,
+        cell: u32,
+        ensemble: u32,
+        g: &CellGeom,
+        range: std::ops::Range<u32>,
+        batch: &mut Batch,
+        buffer: &SplatBuffer,
+        st: &mut SampleStats,
+    ) {
+        let (wl, hl) = (buffer.width as f32, buffer.height as f32);
+        let width = buffer.width;
+        let z_near = self.view.z_near as f32;
+        let (cx, cy, c) = match self.view.perspective {
+            Some(p) => (p.cx as f32, p.cy as f32, p.c as f32),
+            None => (0.0, 0.0, 0.0),
+        };
+        st.candidates += (range.end - range.start) as u64;
+        for j in range {
+            let r = particle_words(self.seed, cell, ensemble, j);
+            let b = fold(unit(r[0]), unit(r[1]), unit(r[2]));
+            let s = g.scalar(b);
+            let w = self.weight.eval(s)[0];
+            let u = unit(r[3]);
+            if KIND != PERSP && !(u < w * g.k) {
+                continue;
+            }
+            let h = g.homogeneous(b);
+            let z = h.z;
+            if !(z >= z_near) {
+                continue;
+            }
+            let inv_w = 1.0 / h.w;
+            let (x, y) = (h.x * inv_w, h.y * inv_w);
+            if KIND == PERSP {
+                let (du, dv) = ((x - cx) * c, (y - cy) * c);
+                let ratio = w * g.k * (1.0 + du * du + dv * dv).sqrt() / (z * z);
+                if !(u < ratio) {
+                    continue;
+                }
+            }
+            st.accepted += 1;
+            if x >= 0.0 && x < wl && y >= 0.0 && y < hl {
+                st.drawn += 1;
+                let index = (y as u32) * width + x as u32;
+                batch.push(Splat { index, key: pack(z, s) }, buffer);
+            }
+        }
+    }
+
+    /// Generates every candidate of `plan` for `ensemble` (prefix sum `offsets`) and splats the
+    /// accepted ones into `buffer`, in parallel over chunks of [`CHUNK`] candidates.
+    pub fn sample_splat(&self, plan: &Plan, offsets: &[u64], ensemble: u32, buffer: &SplatBuffer) -> SampleStats {
+        let total = offsets.last().copied().unwrap_or(0);
+        let kind = match (plan.mode, self.view.perspective) {
+            (Mode::Paper, _) => PAPER,
+            (Mode::Physical, None) => ORTHO,
+            (Mode::Physical, Some(_)) => PERSP,
+        };
+        let chunks = total.div_ceil(CHUNK) as usize;
+        (0..chunks)
+            .into_par_iter()
+            .map(|k| {
+                let start = k as u64 * CHUNK;
+                let end = (start + CHUNK).min(total);
+                let mut i = offsets.partition_point(|&o| o <= start) - 1;
+                let mut batch = Batch::default();
+                let mut st = SampleStats::default();
+                let mut at = start;
+                while at < end {
+                    let cell_end = offsets[i + 1].min(end);
+                    if cell_end > at {
+                        let cell = plan.cells[i];
+                        let g = self.geom(cell, plan.accept[i]);
+                        let range = (at - offsets[i]) as u32..(cell_end - offsets[i]) as u32;
+                        match kind {
+                            PAPER => self.run_cell::<PAPER>(cell, ensemble, &g, range, &mut batch, buffer, &mut st),
+                            ORTHO => self.run_cell::<ORTHO>(cell, ensemble, &g, range, &mut batch, buffer, &mut st),
+                            _ => self.run_cell::<PERSP>(cell, ensemble, &g, range, &mut batch, buffer, &mut st),
+                        }
+                        at = cell_end;
+                    }
+                    i += 1;
+                }
+                batch.flush(buffer);
+                st
+            })
+            .reduce(SampleStats::default, |a, b| a + b)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::gen::{analytic, Block};
+    use crate::scene::camera::{Camera, Projection};
+    use glam::{Mat4, Vec3};
+
+    /// χ² of `n` folded points over the subdivision of the tetrahedron into the pieces
+    /// {0 ≤ x1 ≤ x2 ≤ x3 ≤ 1} ∩ (cubes of side 1/4), with x1 = b3, x2 = b3 + b2, x3 = b3 + b2 + b1
+    /// (a volume-preserving linear map of the barycentric simplex onto that simplex).
+    fn chi2(points: impl Iterator<Item = [f32; 3]>, n: usize) -> (f64, usize) {
+        const K: usize = 4;
+        let mut hist = vec![0u64; K * K * K];
+        for b in points.take(n) {
+            let x = [b[2], b[2] + b[1], b[2] + b[1] + b[0]];
+            let i = x.map(|v| ((v * K as f32) as usize).min(K - 1));
+            hist[i[0] + K * (i[1] + K * i[2])] += 1;
+        }
+        let (mut chi2, mut bins) = (0.0, 0);
+        for i in 0..K {
+            for j in i..K {
+                for k in j..K {
+                    // Volume of the piece relative to the simplex (1/6): full cube 6/K³, halves, sixths.
+                    let frac = match (i == j, j == k) {
+                        (false, false) => 6.0,
+                        (true, true) => 1.0,
+                        _ => 3.0,
+                    } / (K * K * K) as f64;
+                    let e = frac * n as f64;
+                    let o = hist[i + K * (j + K * k)] as f64;
+                    chi2 += (o - e) * (o - e) / e;
+                    bins += 1;
+                }
+            }
+        }
+        assert_eq!(hist.iter().sum::<u64>(), n as u64, "every point inside");
+        (chi2, bins)
+    }
+
+    #[test]
+    fn fold_is_uniform_and_a_wrong_fold_is_rejected() {
+        let n = 200_000;
+        let words = (0..n as u32).map(|j| particle_words(9, 4, 0, j));
+        let (c, bins) = chi2(words.clone().map(|r| fold(unit(r[0]), unit(r[1]), unit(r[2]))), n);
+        assert_eq!(bins, 20);
+        // 19 degrees of freedom: P(χ² > 45) ≈ 7e-4.
+        assert!(c < 45.0, "Rocchini fold: chi2 {c}");
+        // Wrong: four uniforms normalised to sum 1 (clusters towards the centre).
+        let wrong = words.map(|r| {
+            let u = r.map(unit);
+            let s = u[0] + u[1] + u[2] + u[3];
+            [u[1] / s, u[2] / s, u[3] / s]
+        });
+        let (c, _) = chi2(wrong, n);
+        assert!(c > 200.0, "normalised barycentrics must fail: chi2 {c}");
+    }
+
+    fn camera(level: u32) -> (Camera, View) {
+        let mut cam = Camera::new(
+            DVec3::new(2.5, -3.0, 1.7),
+            DVec3::new(0.1, 0.0, -0.2),
+            DVec3::Z,
+            Projection::Perspective { view_angle: 50.0 },
+            120,
+            80,
+        )
+        .unwrap();
+        cam.fit_clipping(&crate::mesh::Aabb { min: [-1.0; 3], max: [1.0; 3] });
+        let v = View::new(&cam, level);
+        (cam, v)
+    }
+
+    #[test]
+    fn interpolation_exact_for_linear_fields_and_projection_matches_glam() {
+        let mesh = Block { dims: [3, 2, 2], lo: [-1.0; 3], hi: [1.0; 3] }.build(&["linear"]).unwrap();
+        let field = mesh.field("linear").unwrap();
+        let (cam, view) = camera(3);
+        let lut = Lut::new(0.0, 1.0, |_| [1.0]);
+        let sampler =
+            Sampler { mesh: &mesh, scalars: Scalars::of(&field, false).unwrap(), view: &view, weight: &lut, seed: 3 };
+        // Independent projection: glam's right-handed look-at and OpenGL perspective, NDC to subpixels.
+        let (w, h, l) = (cam.width as f32, cam.height as f32, 3.0f32);
+        let viewm = Mat4::look_at_rh(cam.position.as_vec3(), cam.focal_point.as_vec3(), Vec3::Z);
+        let proj = Mat4::perspective_rh_gl(50f32.to_radians(), w / h, cam.near as f32, cam.far as f32);
+        let mut worst = (0.0f64, 0.0f32);
+        for cell in 0..mesh.tets.len() as u32 {
+            let g = sampler.geom(cell, 1.0);
+            let v = mesh.tets[cell as usize].map(|i| mesh.point(i));
+            for j in 0..50 {
+                let r = particle_words(1, cell, 0, j);
+                let b = fold(unit(r[0]), unit(r[1]), unit(r[2]));
+                let b0 = 1.0 - (b[0] + b[1] + b[2]) as f64;
+                let p: [f64; 3] = std::array::from_fn(|k| {
+                    b0 * v[0][k] + b[0] as f64 * v[1][k] + b[1] as f64 * v[2][k] + b[2] as f64 * v[3][k]
+                });
+                let ds = (g.scalar(b) as f64 - analytic("linear", p)).abs();
+                worst.0 = worst.0.max(ds);
+                let hh = g.homogeneous(b);
+                let (x, y, z) = (hh.x / hh.w, hh.y / hh.w, hh.z);
+                let pv = Vec3::new(p[0] as f32, p[1] as f32, p[2] as f32);
+                let clip = proj * viewm * pv.extend(1.0);
+                let ndc = clip / clip.w;
+                let gx = (ndc.x + 1.0) * 0.5 * w * l;
+                let gy = (1.0 - ndc.y) * 0.5 * h * l;
+                let gz = -(viewm * pv.extend(1.0)).z;
+                let e = (x - gx).abs().max((y - gy).abs()).max((z - gz).abs() * 100.0);
+                worst.1 = worst.1.max(e);
+            }
+        }
+        // |linear| ≤ 6 on the block: f32 rounding only.
+        assert!(worst.0 < 1e-5 * 6.0, "interpolation error {}", worst.0);
+        assert!(worst.1 < 2e-3, "projection differs from glam by {} subpixels", worst.1);
+    }
+}

@@ -1,0 +1,152 @@
+//! The subpixel buffer and the splat: (W·l) × (H·l) subpixels, each one u64
+//! holding the nearest particle so far as `depth bits << 32 | scalar bits`
+//! (depth > 0, so its f32 bits order like the depths). `AtomicU64::fetch_min`
+//! makes the result independent of thread order; equal depths are broken by the
+//! scalar bits. The scalar (not a colour) is stored so a colour-only change of
+//! the transfer function needs no new particles.
+
+use crate::error::{Error, Result};
+use rayon::prelude::*;
+use std::sync::atomic::{AtomicU64, Ordering};
+
+/// An empty subpixel.
+pub const EMPTY: u64 = u64::MAX;
+
+/// Largest buffer accepted, in bytes (4 GiB, 2²⁹ subpixels, so indices fit in u32).
+pub const MAX_BUFFER_BYTES: u64 = 4 << 30;
+
+/// Packs a particle's depth (> 0) and scalar into the ordered key.
+#[inline(always)]
+pub fn pack(depth: f32, scalar: f32) -> u64 {
+    ((depth.to_bits() as u64) << 32) | scalar.to_bits() as u64
+}
+
+/// (depth, scalar) of a key; meaningless for [`EMPTY`].
+#[inline(always)]
+pub fn unpack(key: u64) -> (f32, f32) {
+    (f32::from_bits((key >> 32) as u32), f32::from_bits(key as u32))
+}
+
+/// One projected particle: its subpixel index and key.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Splat {
+    /// Row-major subpixel index.
+    pub index: u32,
+    /// [`pack`]ed depth and scalar.
+    pub key: u64,
+}
+
+/// The nearest particle per subpixel.
+pub struct SplatBuffer {
+    /// Subpixels across.
+    pub width: u32,
+    /// Subpixels down.
+    pub height: u32,
+    data: Vec<AtomicU64>,
+}
+
+impl SplatBuffer {
+    /// An empty buffer; refused when larger than [`MAX_BUFFER_BYTES`].
+    pub fn new(width: u32, height: u32) -> Result<SplatBuffer> {
+        let n = width as u64 * height as u64;
+        if n * 8 > MAX_BUFFER_BYTES {
+            return Err(Error::Refused(format!(
+                "a {width}x{height} subpixel buffer needs {:.1} GiB (at most {} GiB): lower the size or subpixel level",
+                (n * 8) as f64 / (1u64 << 30) as f64,
+                MAX_BUFFER_BYTES >> 30
+            )));
+        }
+        Ok(SplatBuffer { width, height, data: (0..n).map(|_| AtomicU64::new(EMPTY)).collect() })
+    }
+
+    /// Empties every subpixel.
+    pub fn clear(&self) {
+        self.data.par_iter().for_each(|a| a.store(EMPTY, Ordering::Relaxed));
+    }
+
+    /// The key of subpixel (x, y).
+    #[inline]
+    pub fn get(&self, x: u32, y: u32) -> u64 {
+        self.data[(y as usize) * self.width as usize + x as usize].load(Ordering::Relaxed)
+    }
+
+    /// All keys, row-major.
+    pub fn keys(&self) -> impl IndexedParallelIterator<Item = u64> + '_ {
+        self.data.par_iter().map(|a| a.load(Ordering::Relaxed))
+    }
+}
+
+/// Splats a batch: each subpixel keeps the smallest key (nearest particle).
+#[inline]
+pub fn splat(batch: &[Splat], buffer: &SplatBuffer) {
+    for s in batch {
+        let cell = &buffer.data[s.index as usize];
+        if s.key < cell.load(Ordering::Relaxed) {
+            cell.fetch_min(s.key, Ordering::Relaxed);
+        }
+    }
+}
+
+/// A fixed-size batch of splats filled by one worker and flushed when full (no allocation per particle).
+pub struct Batch {
+    items: [Splat; Batch::SIZE],
+    len: usize,
+}
+
+impl Default for Batch {
+    fn default() -> Self {
+        Batch { items: [Splat::default(); Batch::SIZE], len: 0 }
+    }
+}
+
+impl Batch {
+    /// Splats per flush.
+    pub const SIZE: usize = 512;
+
+    /// Adds a splat, flushing into `buffer` when full.
+    #[inline(always)]
+    pub fn push(&mut self, s: Splat, buffer: &SplatBuffer) {
+        self.items[self.len] = s;
+        self.len += 1;
+        if self.len == Batch::SIZE {
+            self.flush(buffer);
+        }
+    }
+
+    /// Splats what is held.
+    pub fn flush(&mut self, buffer: &SplatBuffer) {
+        splat(&self.items[..self.len], buffer);
+        self.len = 0;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn nearest_wins_whatever_the_order() {
+        let buf = SplatBuffer::new(4, 3).unwrap();
+        let near = Splat { index: 5, key: pack(1.5, 7.0) };
+        let far = Splat { index: 5, key: pack(2.5, -3.0) };
+        let farther = Splat { index: 5, key: pack(100.0, 1.0) };
+        splat(&[far, near, farther], &buf);
+        assert_eq!(unpack(buf.get(1, 1)), (1.5, 7.0));
+        buf.clear();
+        splat(&[farther, far], &buf);
+        splat(&[near], &buf);
+        assert_eq!(unpack(buf.get(1, 1)), (1.5, 7.0));
+        assert_eq!(buf.get(0, 0), EMPTY);
+        // Depth order is kept by the packed key for positive depths.
+        let mut d = 1e-30f32;
+        while d < 1e30 {
+            assert!(pack(d, -5.0) < pack(d * 1.001, -5.0));
+            d *= 3.7;
+        }
+    }
+
+    #[test]
+    fn refuses_huge_buffers() {
+        assert!(SplatBuffer::new(16384 * 16, 16384 * 16).is_err());
+    }
+}
