@@ -1,0 +1,292 @@
+//! Render-level tests against independent facts: the emission–absorption
+//! integral of homogeneous and graded slabs (physical mode), Eq. 1 counts
+//! (paper mode), nearest-wins occlusion, and determinism.
+
+use glam::DVec3;
+use pbvr_core::gen::Block;
+use pbvr_core::mesh::{Field, Location, Mesh};
+use pbvr_core::prepare::{Plan, Scalars, View};
+use pbvr_core::render::{render, RenderOptions, Renderer};
+use pbvr_core::scene::camera::{Camera, Projection};
+use pbvr_core::scene::tf::TransferFunction;
+use pbvr_core::scene::{Mode, PbvrSettings, Scene};
+use pbvr_core::Picture;
+
+/// A block mesh whose field `f` is given by a function of the position.
+fn block_with(b: Block, f: impl Fn([f64; 3]) -> f64) -> Mesh {
+    let m = b.build(&["linear"]).unwrap();
+    let vals: Vec<f64> = m.points.iter().map(|p| f(p.map(|c| c as f64))).collect();
+    Mesh::new(m.points, m.tets, vec![Field::from_f64("f", Location::Point, 1, &vals)]).unwrap()
+}
+
+fn scene(camera: Camera, tf: TransferFunction, pbvr: PbvrSettings) -> Scene {
+    Scene { mesh: "generated".into(), field: "f".into(), camera, background: [0.0; 3], transfer_function: tf, pbvr }
+}
+
+/// White, constant opacity `a` per `ud`.
+fn flat_tf(a: f64, ud: f64) -> TransferFunction {
+    TransferFunction::new([0.0, 1.0], vec![(0.0, [1.0; 3]), (1.0, [1.0; 3])], vec![(0.0, a), (1.0, a)], ud).unwrap()
+}
+
+fn mean_red(p: &Picture, x0: u32, y0: u32, n: u32) -> f64 {
+    let mut s = 0.0;
+    for y in y0..y0 + n {
+        for x in x0..x0 + n {
+            s += p.at(x, y)[0] as f64;
+        }
+    }
+    s / (n * n) as f64
+}
+
+/// Slab |z| ≤ d/2, 6 × 6 wide, seen head-on from +z: coverage 1 − (1 − a)^(L/ud), L = d / cos θ.
+#[test]
+fn physical_slab_coverage_matches_the_integral() {
+    let (d, a, ud) = (0.5, 0.3, 0.25);
+    let mesh = block_with(Block { dims: [6, 6, 1], lo: [-3.0, -3.0, -0.25], hi: [3.0, 3.0, 0.25] }, |_| 0.5);
+    let (w, h) = (64u32, 64u32);
+    let win = 8u32;
+    for proj in [Projection::Orthographic { parallel_scale: 1.0 }, Projection::Perspective { view_angle: 60.0 }] {
+        let cam = Camera::new(DVec3::new(0.0, 0.0, 3.0), DVec3::ZERO, DVec3::Y, proj, w, h).unwrap();
+        for level in 1..=5u32 {
+            let ensembles = 64;
+            let pb = PbvrSettings { subpixel_level: level, ensembles, seed: 11, ..Default::default() };
+            let (pic, st) = render(&mesh, &scene(cam, flat_tf(a, ud), pb), &RenderOptions::default()).unwrap();
+            assert_eq!(st.mode, Mode::Physical);
+            for (x0, y0) in [(0, 0), (w - win, 0), (0, h - win), (w - win, h - win), (w / 2 - win / 2, h / 2 - win / 2)]
+            {
+                // Expected: mean over the window's subpixel centres of 1 − (1 − a)^(d / (cos θ · ud)).
+                let mut expect = 0.0;
+                let n = win * level;
+                for sy in 0..n {
+                    for sx in 0..n {
+                        let px = x0 as f64 + (sx as f64 + 0.5) / level as f64;
+                        let py = y0 as f64 + (sy as f64 + 0.5) / level as f64;
+                        let cos = -cam.ray(px, py).1.z;
+                        expect += 1.0 - (1.0 - a).powf(d / (cos * ud));
+                    }
+                }
+                expect /= (n * n) as f64;
+                let got = mean_red(&pic, x0, y0, win);
+                // Subpixels are (nearly) independent Bernoulli trials: 4.5 σ plus 0.003 for f32/table rounding.
+                let m = (n * n * ensembles) as f64;
+                let tol = 4.5 * (expect * (1.0 - expect) / m).sqrt() + 0.003;
+                assert!(
+                    (got - expect).abs() < tol,
+                    "{proj:?} l={level} window ({x0},{y0}): coverage {got:.4}, expected {expect:.4} ± {tol:.4}"
+                );
+            }
+        }
+    }
+}
+
+/// Scalar = depth fraction through a slab, grey colour c(s) = s, constant τ:
+/// C = ∫₀ᵈ c(t) τ e^(−τ t) dt (t from the front face). Checks colours ride with the nearest particle.
+#[test]
+fn physical_graded_slab_converges_to_the_colour_integral() {
+    let (d, a, ud) = (1.0, 0.5, 0.4);
+    let mesh = block_with(Block { dims: [4, 4, 4], lo: [-2.0, -2.0, -0.5], hi: [2.0, 2.0, 0.5] }, |p| 0.5 - p[2]);
+    let tf = TransferFunction::new([0.0, 1.0], vec![(0.0, [0.0; 3]), (1.0, [1.0; 3])], vec![(0.0, a), (1.0, a)], ud)
+        .unwrap();
+    let cam = Camera::new(
+        DVec3::new(0.0, 0.0, 4.0),
+        DVec3::ZERO,
+        DVec3::Y,
+        Projection::Orthographic { parallel_scale: 1.0 },
+        32,
+        32,
+    )
+    .unwrap();
+    let pb = PbvrSettings { subpixel_level: 4, ensembles: 16, ..Default::default() };
+    let (pic, _) = render(&mesh, &scene(cam, tf, pb), &RenderOptions::default()).unwrap();
+    let tau = -(1.0f64 - a).ln() / ud;
+    let steps = 100_000;
+    let mut c = 0.0;
+    for i in 0..steps {
+        let t = (i as f64 + 0.5) / steps as f64 * d;
+        c += (t / d) * tau * (-tau * t).exp() * d / steps as f64;
+    }
+    let got = mean_red(&pic, 0, 0, 32);
+    assert!((got - c).abs() < 0.004, "graded slab: {got:.4} vs integral {c:.4}");
+}
+
+/// Eq. 1: expected counts are V_cell / V_grid · p_max; rounded counts average to them (binomial bound).
+#[test]
+fn paper_counts_follow_volume_fractions() {
+    // Distorted block: unequal volumes.
+    let m = Block { dims: [4, 4, 4], lo: [-1.0; 3], hi: [1.0; 3] }.build(&["linear"]).unwrap();
+    let pts: Vec<[f32; 3]> =
+        m.points.iter().map(|p| [p[0] + 0.15 * (3.0 * p[1]).sin(), p[1] + 0.1 * (2.0 * p[2]).cos(), p[2]]).collect();
+    let vals = vec![0.5; pts.len()];
+    let mesh = Mesh::new(pts, m.tets, vec![Field::from_f64("f", Location::Point, 1, &vals)]).unwrap();
+    let field = mesh.field("f").unwrap();
+    let mut cam = Camera::new(
+        DVec3::new(0.0, 0.0, 6.0),
+        DVec3::ZERO,
+        DVec3::Y,
+        Projection::Perspective { view_angle: 40.0 },
+        64,
+        64,
+    )
+    .unwrap();
+    cam.fit_clipping(&mesh.bounds);
+    let view = View::new(&cam, 2);
+    let pmax = 10_007u64;
+    let tf = flat_tf(0.5, 1.0);
+    let plan = Plan::new(&mesh, Scalars::of(&field, false).unwrap(), &tf, &view, Mode::Paper, pmax, 1e-3).unwrap();
+    assert_eq!(plan.cells.len(), mesh.tets.len());
+    assert!((plan.expected_total - pmax as f64).abs() < 1e-6 * pmax as f64);
+    let runs = 400u32;
+    let mut sums = vec![0u64; plan.cells.len()];
+    for e in 0..runs {
+        let o = plan.offsets(5, e);
+        assert!(o.last().unwrap().abs_diff(pmax) <= plan.cells.len() as u64);
+        for (i, s) in sums.iter_mut().enumerate() {
+            *s += o[i + 1] - o[i];
+        }
+    }
+    let mut chi2 = 0.0;
+    for (i, &s) in sums.iter().enumerate() {
+        let c = plan.cells[i] as usize;
+        let e = mesh.volumes[c] as f64 / mesh.total_volume * pmax as f64;
+        assert!((plan.expected[i] - e).abs() < 1e-6 * e);
+        let frac = e - e.floor();
+        let var = (runs as f64 * frac * (1.0 - frac)).max(1e-12);
+        let dev = s as f64 - runs as f64 * e;
+        assert!(dev.abs() <= 5.0 * var.sqrt() + 1e-6, "cell {c}: {s} vs {}", runs as f64 * e);
+        chi2 += dev * dev / var;
+    }
+    let k = sums.len() as f64;
+    // χ² with k degrees of freedom: mean k, sd √(2k).
+    assert!((chi2 - k).abs() < 5.0 * (2.0 * k).sqrt(), "chi2 {chi2} over {k} cells");
+}
+
+/// Two opaque slabs: the near one hides the far one whatever order the cells come in.
+#[test]
+fn nearest_particle_wins() {
+    let mut near = Block { dims: [2, 2, 1], lo: [-2.0, -2.0, 0.5], hi: [2.0, 2.0, 1.0] }.build(&["linear"]).unwrap();
+    let far = Block { dims: [2, 2, 1], lo: [-2.0, -2.0, -1.0], hi: [2.0, 2.0, -0.5] }.build(&["linear"]).unwrap();
+    // Far slab first in the cell order, scalar 0 (blue); near slab scalar 1 (red).
+    let n0 = far.points.len() as u32;
+    let mut points = far.points.clone();
+    points.append(&mut near.points);
+    let mut tets = far.tets.clone();
+    tets.extend(near.tets.iter().map(|t| t.map(|i| i + n0)));
+    let vals: Vec<f64> = (0..points.len()).map(|i| if (i as u32) < n0 { 0.0 } else { 1.0 }).collect();
+    let mesh = Mesh::new(points, tets, vec![Field::from_f64("f", Location::Point, 1, &vals)]).unwrap();
+    let tf = TransferFunction::new(
+        [0.0, 1.0],
+        vec![(0.0, [0.0, 0.0, 1.0]), (1.0, [1.0, 0.0, 0.0])],
+        vec![(0.0, 0.999), (1.0, 0.999)],
+        0.01,
+    )
+    .unwrap();
+    let cam = Camera::new(
+        DVec3::new(0.0, 0.0, 5.0),
+        DVec3::ZERO,
+        DVec3::Y,
+        Projection::Orthographic { parallel_scale: 1.0 },
+        16,
+        16,
+    )
+    .unwrap();
+    let (pic, _) = render(
+        &mesh,
+        &scene(cam, tf, PbvrSettings { subpixel_level: 2, ..Default::default() }),
+        &RenderOptions::default(),
+    )
+    .unwrap();
+    for p in &pic.pixels {
+        assert!(p[0] > 0.999 && p[2] < 1e-3, "{p:?}");
+    }
+}
+
+fn gaussians(mode: Option<Mode>, seed: u32) -> (Mesh, Scene) {
+    let mesh = Block::with_cells(3000).unwrap().build(&["gaussians"]).unwrap();
+    let tf = TransferFunction::new(
+        [0.0, 1.0],
+        vec![(0.0, [0.1, 0.2, 0.9]), (0.5, [0.9, 0.9, 0.9]), (1.0, [0.9, 0.1, 0.1])],
+        vec![(0.0, 0.0), (0.3, 0.05), (1.0, 0.5)],
+        0.1,
+    )
+    .unwrap();
+    let cam = Camera::new(
+        DVec3::new(3.0, -2.0, 2.0),
+        DVec3::ZERO,
+        DVec3::Z,
+        Projection::Perspective { view_angle: 35.0 },
+        48,
+        32,
+    )
+    .unwrap();
+    let pb = PbvrSettings {
+        particles: Some(200_000),
+        mode,
+        seed,
+        ensembles: 2,
+        subpixel_level: 3,
+        depth_enhancement: seed == 7,
+        ..Default::default()
+    };
+    let mut s = scene(cam, tf, pb);
+    s.field = "gaussians".into();
+    (mesh, s)
+}
+
+#[test]
+fn deterministic_across_threads_and_runs_and_seed_dependent() {
+    for mode in [Some(Mode::Paper), Some(Mode::Physical)] {
+        for seed in [1, 7] {
+            let (mesh, s) = gaussians(mode, seed);
+            let one = render(&mesh, &s, &RenderOptions { threads: Some(1) }).unwrap().0;
+            let two = render(&mesh, &s, &RenderOptions { threads: Some(2) }).unwrap().0;
+            let again = render(&mesh, &s, &RenderOptions { threads: Some(2) }).unwrap().0;
+            assert!(one == two && two == again, "{mode:?}: threads or runs changed the image");
+            let (_, mut other) = gaussians(mode, seed);
+            other.pbvr.seed = seed + 100;
+            let diff = render(&mesh, &other, &RenderOptions { threads: Some(2) }).unwrap().0;
+            assert!(one != diff, "{mode:?}: another seed gave the same image");
+            assert!(one.pixels.iter().any(|p| p[0] > 0.05), "{mode:?}: image is empty");
+        }
+    }
+}
+
+/// A colour-only change: resolving the same splats with the new colour table equals rendering anew.
+#[test]
+fn colour_change_needs_no_new_particles() {
+    let (mesh, mut s) = gaussians(Some(Mode::Physical), 1);
+    s.pbvr.ensembles = 1;
+    let field = mesh.field("gaussians").unwrap();
+    let r = Renderer::new(&mesh, &s, &field).unwrap();
+    let buf = r.buffer().unwrap();
+    r.splat(0, &buf);
+    let mut tf2 = s.transfer_function.clone();
+    tf2.rgb_points = vec![(0.0, [1.0, 1.0, 0.0]), (1.0, [0.0, 1.0, 1.0])];
+    let mut recoloured = Picture::filled(48, 32, [0.0; 3]);
+    r.resolve_into(&buf, &pbvr_core::render::color_lut(&tf2), 1.0, &mut recoloured);
+    s.transfer_function = tf2;
+    let fresh = render(&mesh, &s, &RenderOptions::default()).unwrap().0;
+    assert_eq!(recoloured, fresh);
+}
+
+#[test]
+fn absurd_requests_are_refused() {
+    let (mesh, mut s) = gaussians(Some(Mode::Paper), 1);
+    s.pbvr.particles = Some(1 << 40);
+    let e = render(&mesh, &s, &RenderOptions::default()).unwrap_err().to_string();
+    assert!(e.contains("particles"), "{e}");
+    s.pbvr.particles = Some(0);
+    assert!(render(&mesh, &s, &RenderOptions::default()).is_err());
+    let (mesh, mut s) = gaussians(Some(Mode::Physical), 1);
+    s.transfer_function.unit_distance = 1e-9;
+    let e = render(&mesh, &s, &RenderOptions::default()).unwrap_err().to_string();
+    assert!(e.contains("candidates"), "{e}");
+    let (mut mesh, s) = gaussians(Some(Mode::Physical), 1);
+    mesh.fields[0].values[3] = f32::NAN;
+    mesh.fields[0].nonfinite = 1;
+    let e = render(&mesh, &s, &RenderOptions::default()).unwrap_err().to_string();
+    assert!(e.contains("gaussians") && e.contains("1 non-finite"), "{e}");
+    let mut s2 = s.clone();
+    s2.pbvr.nonfinite_transparent = true;
+    assert!(render(&mesh, &s2, &RenderOptions::default()).is_ok());
+    assert!(render(&mesh, &s, &RenderOptions { threads: Some(0) }).is_err());
+}
