@@ -17,12 +17,15 @@ struct Cli {
 enum Command {
     /// Generate a tetrahedralized block with an analytic field, as binary VTU.
     Gen(cmd::gen::Args),
+    /// Load a mesh file and summarize it (counts, fields, bounds, volume, fixes).
+    Info(cmd::info::Args),
 }
 
 fn main() {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Gen(a) => cmd::gen::run(a),
+        Command::Info(a) => cmd::info::run(a),
     };
     if let Err(e) = result {
         eprintln!("pbvr: error: {e:#}");

@@ -6,6 +6,7 @@
 #![allow(clippy::needless_range_loop)] // xyz loops index several arrays at once
 pub mod error;
 pub mod gen;
+pub mod io;
 pub mod mesh;
 pub mod picture;
 pub mod scene;

@@ -1,0 +1,128 @@
+//! `pbvr info FILE [--json]`: what a file holds after loading (cells by type,
+//! tetrahedra, points, fields, bounds, volume, fixes, memory, load time).
+
+use anyhow::Result;
+use pbvr_core::io::{self, Loaded};
+use pbvr_core::Location;
+use serde_json::{json, Value};
+use std::io::IsTerminal;
+use std::path::PathBuf;
+
+/// Arguments of `pbvr info`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// Mesh file (.vtk, .vtu, .pvtu, .pvd, .msh).
+    file: PathBuf,
+    /// Print one JSON object on stdout instead of the summary.
+    #[arg(long)]
+    json: bool,
+}
+
+/// Loads `file`, with an indicatif bar on stderr (terminals only) after ~0.5 s.
+pub fn load_with_bar(file: &std::path::Path) -> pbvr_core::Result<Loaded> {
+    if !std::io::stderr().is_terminal() {
+        return io::load(file);
+    }
+    let t0 = std::time::Instant::now();
+    let bar = indicatif::ProgressBar::hidden();
+    bar.set_length(1000);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{msg} [{bar:40}] {percent}%")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    bar.set_message(format!("loading {}", file.display()));
+    let cb = |f: f64| {
+        if t0.elapsed().as_secs_f64() > 0.5 && bar.is_hidden() {
+            bar.set_draw_target(indicatif::ProgressDrawTarget::stderr());
+        }
+        bar.set_position((f.clamp(0.0, 1.0) * 1000.0) as u64);
+    };
+    let r = io::load_with_progress(file, &cb);
+    bar.finish_and_clear();
+    r
+}
+
+/// The JSON object `pbvr info --json` prints.
+pub fn to_json(l: &Loaded) -> Value {
+    let m = &l.mesh;
+    let r = &l.report;
+    let fields: Vec<Value> = m
+        .fields
+        .iter()
+        .map(|f| {
+            json!({
+                "name": f.name,
+                "location": match f.location { Location::Point => "point", Location::Cell => "cell" },
+                "components": f.components,
+                "min": f.min,
+                "max": f.max,
+                "nonfinite": f.nonfinite,
+            })
+        })
+        .collect();
+    let mut v = json!({
+        "points": m.points.len(),
+        "cells_in": r.cells_in,
+        "tetrahedra": m.tets.len(),
+        "fields": fields,
+        "bounds": m.bounds.vtk_bounds(),
+        "volume": m.total_volume,
+        "inverted_fixed": r.inverted_fixed,
+        "degenerate_dropped": r.degenerate_dropped,
+        "skipped_cells": r.skipped_cells,
+        "memory_bytes": m.memory_bytes(),
+        "load_seconds": r.load_seconds,
+        "format": r.format,
+        "notes": r.notes,
+    });
+    if let Some(s) = &r.series {
+        v["series"] = s.iter().map(|(t, f)| json!({"time": t, "file": f.display().to_string()})).collect();
+    }
+    v
+}
+
+/// Runs `pbvr info`.
+pub fn run(a: Args) -> Result<()> {
+    let l = load_with_bar(&a.file)?;
+    if a.json {
+        println!("{}", serde_json::to_string(&to_json(&l))?);
+        return Ok(());
+    }
+    let (m, r) = (&l.mesh, &l.report);
+    println!("{} ({})", a.file.display(), r.format);
+    let cells: Vec<String> = r.cells_in.iter().map(|(k, n)| format!("{k} {n}")).collect();
+    println!("  cells in file : {}", if cells.is_empty() { "none".into() } else { cells.join(", ") });
+    println!("  tetrahedra    : {}", m.tets.len());
+    println!("  points        : {}", m.points.len());
+    let b = m.bounds.vtk_bounds();
+    println!("  bounds        : x [{}, {}]  y [{}, {}]  z [{}, {}]", b[0], b[1], b[2], b[3], b[4], b[5]);
+    println!("  volume        : {}", m.total_volume);
+    println!(
+        "  fixed/dropped : {} inverted fixed, {} zero-volume dropped, {} non-volume cells skipped",
+        r.inverted_fixed, r.degenerate_dropped, r.skipped_cells
+    );
+    for f in &m.fields {
+        let loc = match f.location {
+            Location::Point => "point",
+            Location::Cell => "cell",
+        };
+        let nf = if f.nonfinite > 0 { format!(", {} non-finite", f.nonfinite) } else { String::new() };
+        println!("  field {:<20} {loc}, {} comp., [{}, {}]{nf}", format!("'{}'", f.name), f.components, f.min, f.max);
+    }
+    if let Some(s) = &r.series {
+        println!("  series        : {} steps", s.len());
+        for (t, f) in s {
+            println!("    t = {t}: {}", f.display());
+        }
+    }
+    for n in &r.notes {
+        println!("  note: {n}");
+    }
+    println!(
+        "  memory        : {:.1} MB ({:.1} B/tet)",
+        m.memory_bytes() as f64 / 1e6,
+        m.memory_bytes() as f64 / m.tets.len().max(1) as f64
+    );
+    println!("  load time     : {:.3} s", r.load_seconds);
+    Ok(())
+}

@@ -1,0 +1,151 @@
+//! Loading: turns a user's file into a validated tetrahedral [`Mesh`] plus a
+//! [`LoadReport`] of what was read, split, fixed or dropped. The reader is
+//! chosen by content sniffing first (`# vtk DataFile`, `<VTKFile`,
+//! `$MeshFormat`), then by extension; every reader produces a [`raw::RawMesh`]
+//! that [`raw::assemble`] validates and splits.
+
+pub mod gmsh;
+pub mod legacy;
+pub mod num;
+pub mod raw;
+pub mod vtu;
+pub mod vtu_write;
+
+use crate::error::{Error, Result};
+use crate::mesh::Mesh;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// What a load did, for `pbvr info` and the logs.
+#[derive(Clone, Debug, Default)]
+pub struct LoadReport {
+    /// Cells in the file by VTK type name (`tetra`, `hexahedron`, `quadratic_tetra`, ...).
+    pub cells_in: BTreeMap<String, usize>,
+    /// Non-volume cells (0D/1D/2D, polyhedra) skipped.
+    pub skipped_cells: usize,
+    /// Original tetrahedra with negative volume whose orientation was fixed.
+    pub inverted_fixed: usize,
+    /// Zero-volume tetrahedra (original or from splitting) dropped.
+    pub degenerate_dropped: usize,
+    /// Free-form remarks (quadratic cells used by corners, non-finite values, ...).
+    pub notes: Vec<String>,
+    /// Wall time of the load.
+    pub load_seconds: f64,
+    /// For a `.pvd` series: every `(time, file)`; the first one is loaded.
+    pub series: Option<Vec<(f64, PathBuf)>>,
+    /// Short description of the format read (`VTU`, `legacy VTK`, `Gmsh 4.1`, ...).
+    pub format: String,
+}
+
+/// A loaded mesh and its report.
+#[derive(Clone, Debug)]
+pub struct Loaded {
+    /// The validated tetrahedral mesh.
+    pub mesh: Mesh,
+    /// What the load did.
+    pub report: LoadReport,
+}
+
+/// File formats the loader knows.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Format {
+    /// Legacy VTK `.vtk`.
+    Legacy,
+    /// VTK XML `.vtu`.
+    Vtu,
+    /// Parallel VTK XML `.pvtu`.
+    Pvtu,
+    /// VTK XML collection `.pvd`.
+    Pvd,
+    /// Gmsh `.msh`.
+    Gmsh,
+}
+
+/// Picks the format from the first bytes, falling back to the extension.
+pub fn detect(path: &Path, head: &[u8]) -> Option<Format> {
+    let h = &head[..head.len().min(4096)];
+    let start = h.iter().position(|b| !b.is_ascii_whitespace()).unwrap_or(0);
+    let t = &h[start..];
+    if t.starts_with(b"# vtk DataFile") {
+        return Some(Format::Legacy);
+    }
+    if t.starts_with(b"$MeshFormat") {
+        return Some(Format::Gmsh);
+    }
+    if let Some(p) = memchr::memmem::find(h, b"<VTKFile") {
+        let tag = &h[p..h.len().min(p + 400)];
+        if memchr::memmem::find(tag, b"\"Collection\"").is_some() {
+            return Some(Format::Pvd);
+        }
+        if memchr::memmem::find(tag, b"\"PUnstructuredGrid\"").is_some() {
+            return Some(Format::Pvtu);
+        }
+        return Some(Format::Vtu);
+    }
+    let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
+    match ext.as_str() {
+        "vtk" => Some(Format::Legacy),
+        "vtu" => Some(Format::Vtu),
+        "pvtu" => Some(Format::Pvtu),
+        "pvd" => Some(Format::Pvd),
+        "msh" => Some(Format::Gmsh),
+        _ => None,
+    }
+}
+
+/// Loads any supported file (see `docs/formats.md`).
+pub fn load(path: &Path) -> Result<Loaded> {
+    load_with_progress(path, &|_| {})
+}
+
+/// Like [`load`], calling `progress` with the fraction done (0..=1) now and then.
+pub fn load_with_progress(path: &Path, progress: &dyn Fn(f64)) -> Result<Loaded> {
+    let t0 = std::time::Instant::now();
+    let bytes = std::fs::read(path).map_err(|e| Error::Io { path: path.to_path_buf(), source: e })?;
+    let mut l = load_bytes(path, &bytes, progress)?;
+    l.report.load_seconds = t0.elapsed().as_secs_f64();
+    progress(1.0);
+    Ok(l)
+}
+
+/// Loads from bytes already in memory; `path` names the file and resolves
+/// the pieces of a `.pvtu`/`.pvd`.
+pub fn load_bytes(path: &Path, bytes: &[u8], progress: &dyn Fn(f64)) -> Result<Loaded> {
+    let file = path.display().to_string();
+    let fmt = detect(path, bytes).ok_or_else(|| {
+        Error::parse(
+            &file,
+            "header",
+            "bad magic: not a VTK legacy, VTK XML or Gmsh file (no '# vtk DataFile', '<VTKFile' or '$MeshFormat')",
+        )
+    })?;
+    let (raw, format, series) = match fmt {
+        Format::Legacy => {
+            let (r, f) = legacy::read(&file, bytes)?;
+            (r, f, None)
+        }
+        Format::Vtu => (vtu::read_vtu_bytes(&file, bytes, progress)?, "VTU".to_string(), None),
+        Format::Pvtu => (vtu::read_pvtu(path, bytes, progress)?, "PVTU".to_string(), None),
+        Format::Gmsh => {
+            let (r, f) = gmsh::read(&file, bytes)?;
+            (r, f, None)
+        }
+        Format::Pvd => {
+            let series = vtu::read_pvd(path, bytes)?;
+            let first = &series[0].1;
+            let b = std::fs::read(first).map_err(|e| Error::Io { path: first.clone(), source: e })?;
+            if detect(first, &b) == Some(Format::Pvd) {
+                return Err(Error::parse(&file, "DataSet", "a .pvd that lists a .pvd"));
+            }
+            let inner = load_bytes(first, &b, progress)?;
+            let mut report = inner.report;
+            report.format = format!("PVD series of {} ({})", series.len(), report.format);
+            report.series = Some(series);
+            return Ok(Loaded { mesh: inner.mesh, report });
+        }
+    };
+    let mut l = raw::assemble(raw)?;
+    l.report.format = format;
+    l.report.series = series;
+    Ok(l)
+}

@@ -1,0 +1,1 @@
+//! Binary VTU writer (being written).
