@@ -19,6 +19,10 @@ enum Command {
     Gen(cmd::gen::Args),
     /// Load a mesh file and summarize it (counts, fields, bounds, volume, fixes).
     Info(cmd::info::Args),
+    /// Render a scene file to a PNG with particles on the CPU.
+    Render(cmd::render::Args),
+    /// Render a built-in generated dataset (no files needed) to a PNG.
+    Demo(cmd::demo::Args),
 }
 
 fn main() {
@@ -26,6 +30,8 @@ fn main() {
     let result = match cli.command {
         Command::Gen(a) => cmd::gen::run(a),
         Command::Info(a) => cmd::info::run(a),
+        Command::Render(a) => cmd::render::run(a),
+        Command::Demo(a) => cmd::demo::run(a),
     };
     if let Err(e) = result {
         eprintln!("pbvr: error: {e:#}");

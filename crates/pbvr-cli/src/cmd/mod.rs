@@ -1,4 +1,6 @@
 //! One module per subcommand.
 
+pub mod demo;
 pub mod gen;
 pub mod info;
+pub mod render;

@@ -220,14 +220,25 @@ impl Scene {
             }
             (None, Some(v)) => {
                 let name = v.as_str().ok_or_else(|| Error::scene("colormap", "must be a preset name"))?;
-                presets::lookup(name)
-                    .ok_or_else(|| {
-                        Error::scene(
-                            "colormap",
-                            format!("unknown preset '{name}' (have {})", presets::names().join(", ")),
-                        )
-                    })?
-                    .scaled_to(range)
+                if name.to_ascii_lowercase().ends_with(".json") {
+                    // A ParaView colormap preset file, relative to the scene file: its first preset.
+                    let path = base.join(name);
+                    let list = presets::load_paraview(&path)
+                        .map_err(|e| Error::scene("colormap", format!("cannot import '{name}': {e}")))?;
+                    list[0].scaled_to(range)
+                } else {
+                    presets::lookup(name)
+                        .ok_or_else(|| {
+                            Error::scene(
+                                "colormap",
+                                format!(
+                                    "unknown preset '{name}' (have {}, or a ParaView .json file)",
+                                    presets::names().join(", ")
+                                ),
+                            )
+                        })?
+                        .scaled_to(range)
+                }
             }
             (Some(_), Some(_)) => return Err(Error::scene("colormap", "give either rgb_points or colormap, not both")),
             (None, None) => return Err(Error::scene("transfer_function.rgb_points", "missing (or give colormap)")),

@@ -1,0 +1,163 @@
+//! `pbvr render SCENE.json -o OUT.png`: loads the scene and its mesh, applies
+//! the command-line overrides, renders on the CPU and prints what it did
+//! (a summary, or one JSON object with `--json`).
+
+use anyhow::{bail, Context, Result};
+use pbvr_core::render::{render, RenderOptions, RenderStats};
+use pbvr_core::scene::camera::Camera;
+use pbvr_core::scene::Mode;
+use pbvr_core::{Mesh, Scene};
+use serde_json::{json, Value};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// Overrides of the scene's `pbvr` block and image size, shared by `render` and `demo`.
+#[derive(clap::Args, Clone, Debug, Default)]
+pub struct Overrides {
+    /// Density model: paper (Eq. 1 + opacity rejection) or physical (converges to the volume integral).
+    #[arg(long, value_parser = ["paper", "physical"])]
+    pub mode: Option<String>,
+    /// p_max of Eq. 1 (paper mode).
+    #[arg(long)]
+    pub particles: Option<u64>,
+    /// Subpixel level l (l × l subpixels per pixel), 1..=16.
+    #[arg(long)]
+    pub subpixel_level: Option<u32>,
+    /// Passes with independent random streams, averaged.
+    #[arg(long)]
+    pub ensembles: Option<u32>,
+    /// Seed of the random streams.
+    #[arg(long)]
+    pub seed: Option<u32>,
+    /// Image size WxH (the view angle or parallel scale is kept).
+    #[arg(long)]
+    pub size: Option<String>,
+    /// Blend farther subpixels of a pixel towards the background (paper §3.3).
+    #[arg(long)]
+    pub depth_enhancement: bool,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+}
+
+impl Overrides {
+    /// Applies the overrides to `scene`.
+    pub fn apply(&self, scene: &mut Scene) -> Result<()> {
+        let p = &mut scene.pbvr;
+        if let Some(m) = &self.mode {
+            p.mode = Some(if m == "paper" { Mode::Paper } else { Mode::Physical });
+        }
+        if let Some(n) = self.particles {
+            if n == 0 {
+                bail!("--particles must be positive");
+            }
+            p.particles = Some(n);
+        }
+        if let Some(l) = self.subpixel_level {
+            if !(1..=16).contains(&l) {
+                bail!("--subpixel-level must be in 1..=16, got {l}");
+            }
+            p.subpixel_level = l;
+        }
+        if let Some(r) = self.ensembles {
+            if !(1..=65536).contains(&r) {
+                bail!("--ensembles must be in 1..=65536, got {r}");
+            }
+            p.ensembles = r;
+        }
+        if let Some(s) = self.seed {
+            p.seed = s;
+        }
+        if self.depth_enhancement {
+            p.depth_enhancement = true;
+        }
+        if let Some(size) = &self.size {
+            let (w, h) = size
+                .split_once(['x', 'X'])
+                .and_then(|(w, h)| Some((w.trim().parse::<u32>().ok()?, h.trim().parse::<u32>().ok()?)))
+                .with_context(|| format!("--size must be WxH (e.g. 1200x800), got '{size}'"))?;
+            let c = scene.camera;
+            scene.camera = Camera::new(c.position, c.focal_point, c.view_up, c.projection, w, h)?;
+        }
+        Ok(())
+    }
+}
+
+/// Arguments of `pbvr render`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// Scene file (../shared/SCENE.md).
+    scene: PathBuf,
+    /// Output PNG.
+    #[arg(short, long)]
+    output: PathBuf,
+    #[command(flatten)]
+    overrides: Overrides,
+    /// Print one JSON object on stdout instead of the summary.
+    #[arg(long)]
+    json: bool,
+}
+
+/// Renders `scene` of `mesh`, writes `output`, and prints the summary or JSON.
+pub fn render_and_report(
+    mesh: &Mesh,
+    scene: &Scene,
+    threads: Option<usize>,
+    output: &Path,
+    json: bool,
+    load_ms: f64,
+) -> Result<RenderStats> {
+    let (pic, stats) = render(mesh, scene, &RenderOptions { threads })?;
+    let t = Instant::now();
+    pic.save_png(output)?;
+    let write_ms = t.elapsed().as_secs_f64() * 1e3;
+    if json {
+        let mut v = serde_json::to_value(&stats)?;
+        if let Value::Object(m) = &mut v {
+            m.insert("output".into(), json!(output.display().to_string()));
+            m.insert("particles_per_s".into(), json!(stats.candidates_per_s));
+            if let Some(Value::Object(s)) = m.get_mut("stages_ms") {
+                s.insert("load".into(), json!(load_ms));
+                s.insert("write".into(), json!(write_ms));
+            }
+        }
+        println!("{v}");
+    } else {
+        let s = &stats;
+        println!(
+            "{}: {}x{}, {:?} mode, l = {}, {} ensemble(s), seed {}, {} threads",
+            output.display(),
+            s.width,
+            s.height,
+            s.mode,
+            s.subpixel_level,
+            s.ensembles,
+            s.seed,
+            s.threads
+        );
+        println!(
+            "cells: {} total, {} sampled, {} skipped (transparent), {} culled (off-screen), {} near-clipped",
+            s.cells_total, s.cells_sampled, s.cells_skipped, s.cells_culled, s.cells_near_clipped
+        );
+        println!(
+            "particles: {} generated ({:.4e} expected per ensemble), {} accepted, {} drawn",
+            s.candidates, s.candidates_expected, s.accepted, s.drawn
+        );
+        println!(
+            "time: load {:.1} ms, prepare {:.1} ms, sample+splat {:.1} ms, resolve {:.1} ms, write {:.1} ms; frame {:.1} ms ({:.1} M particles/s)",
+            load_ms, s.stages_ms.prepare, s.stages_ms.sample_splat, s.stages_ms.resolve, write_ms, s.frame_ms, s.candidates_per_s / 1e6
+        );
+    }
+    Ok(stats)
+}
+
+/// Runs `pbvr render`.
+pub fn run(a: Args) -> Result<()> {
+    let mut scene = Scene::load(&a.scene)?;
+    a.overrides.apply(&mut scene)?;
+    let t = Instant::now();
+    let loaded = crate::cmd::info::load_with_bar(&scene.mesh)?;
+    let load_ms = t.elapsed().as_secs_f64() * 1e3;
+    render_and_report(&loaded.mesh, &scene, a.overrides.threads, &a.output, a.json, load_ms)?;
+    Ok(())
+}
