@@ -27,15 +27,15 @@ pub struct Args {
 pub const DEMO_SCENE: &str = r#"{
   "mesh": "(generated)",
   "field": "gaussians",
-  "camera": { "position": [3.6, -4.4, 2.6], "focal_point": [0.0, 0.0, 0.0], "view_up": [0.0, 0.0, 1.0], "view_angle": 30.0 },
+  "camera": { "position": [2.3, -2.8, 1.7], "focal_point": [0.0, 0.0, 0.0], "view_up": [0.0, 0.0, 1.0], "view_angle": 30.0 },
   "image": { "width": 640, "height": 480, "background": [0.02, 0.02, 0.04] },
   "transfer_function": {
     "range": [0.0, 1.0],
     "colormap": "Inferno (matplotlib)",
-    "opacity_points": [0.0, 0.0, 0.12, 0.0, 0.3, 0.15, 0.55, 0.35, 1.0, 0.9],
-    "unit_distance": 0.1
+    "opacity_points": [0.0, 0.0, 0.1, 0.0, 0.25, 0.12, 0.5, 0.5, 1.0, 0.95],
+    "unit_distance": 0.05
   },
-  "pbvr": { "subpixel_level": 3, "ensembles": 2, "seed": 1 }
+  "pbvr": { "subpixel_level": 3, "ensembles": 4, "seed": 1 }
 }"#;
 
 /// Runs `pbvr demo`.

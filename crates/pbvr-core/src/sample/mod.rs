@@ -76,6 +76,7 @@ pub struct Sampler<'a> {
 
 /// One cell's constants in f32: homogeneous coordinates of vertex 0 and the edges to 1..3, scalars.
 struct CellGeom {
+    cell: u32,
     h0: Vec4,
     e: [Vec4; 3],
     s0: f32,
@@ -107,6 +108,7 @@ impl Sampler<'_> {
         let h = t.map(|i| (self.view.m * DVec3::from(self.mesh.point(i)).extend(1.0)).as_vec4());
         let s = self.scalars.at(self.mesh, cell as usize);
         CellGeom {
+            cell,
             h0: h[0],
             e: [h[1] - h[0], h[2] - h[0], h[3] - h[0]],
             s0: s[0],
@@ -118,7 +120,6 @@ impl Sampler<'_> {
     #[inline(always)]
     fn run_cell<const KIND: u8>(
         &self,
-        cell: u32,
         ensemble: u32,
         g: &CellGeom,
         range: std::ops::Range<u32>,
@@ -135,7 +136,7 @@ impl Sampler<'_> {
         };
         st.candidates += (range.end - range.start) as u64;
         for j in range {
-            let r = particle_words(self.seed, cell, ensemble, j);
+            let r = particle_words(self.seed, g.cell, ensemble, j);
             let b = fold(unit(r[0]), unit(r[1]), unit(r[2]));
             let s = g.scalar(b);
             let w = self.weight.eval(s)[0];
@@ -192,9 +193,9 @@ impl Sampler<'_> {
                         let g = self.geom(cell, plan.accept[i]);
                         let range = (at - offsets[i]) as u32..(cell_end - offsets[i]) as u32;
                         match kind {
-                            PAPER => self.run_cell::<PAPER>(cell, ensemble, &g, range, &mut batch, buffer, &mut st),
-                            ORTHO => self.run_cell::<ORTHO>(cell, ensemble, &g, range, &mut batch, buffer, &mut st),
-                            _ => self.run_cell::<PERSP>(cell, ensemble, &g, range, &mut batch, buffer, &mut st),
+                            PAPER => self.run_cell::<PAPER>(ensemble, &g, range, &mut batch, buffer, &mut st),
+                            ORTHO => self.run_cell::<ORTHO>(ensemble, &g, range, &mut batch, buffer, &mut st),
+                            _ => self.run_cell::<PERSP>(ensemble, &g, range, &mut batch, buffer, &mut st),
                         }
                         at = cell_end;
                     }
