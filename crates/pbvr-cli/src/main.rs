@@ -17,12 +17,21 @@ struct Cli {
 enum Command {
     /// Generate a tetrahedralized block with an analytic field, as binary VTU.
     Gen(cmd::gen::Args),
+    /// Load a mesh file and summarize it (counts, fields, bounds, volume, fixes).
+    Info(cmd::info::Args),
+    /// Render a scene file to a PNG with particles on the CPU.
+    Render(cmd::render::Args),
+    /// Render a built-in generated dataset (no files needed) to a PNG.
+    Demo(cmd::demo::Args),
 }
 
 fn main() {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Gen(a) => cmd::gen::run(a),
+        Command::Info(a) => cmd::info::run(a),
+        Command::Render(a) => cmd::render::run(a),
+        Command::Demo(a) => cmd::demo::run(a),
     };
     if let Err(e) = result {
         eprintln!("pbvr: error: {e:#}");

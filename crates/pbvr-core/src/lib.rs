@@ -6,11 +6,19 @@
 #![allow(clippy::needless_range_loop)] // xyz loops index several arrays at once
 pub mod error;
 pub mod gen;
+pub mod io;
 pub mod mesh;
 pub mod picture;
+pub mod prepare;
+pub mod render;
+pub mod resolve;
+pub mod rng;
+pub mod sample;
 pub mod scene;
+pub mod splat;
 
 pub use error::{Error, Result};
 pub use mesh::{Field, Location, Mesh};
 pub use picture::Picture;
+pub use render::{render, RenderOptions, RenderStats};
 pub use scene::Scene;
