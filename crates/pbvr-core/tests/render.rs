@@ -160,6 +160,45 @@ fn paper_counts_follow_volume_fractions() {
     assert!((chi2 - k).abs() < 5.0 * (2.0 * k).sqrt(), "chi2 {chi2} over {k} cells");
 }
 
+/// Paper mode's V_grid is the volume empty-space skipping keeps: with the left half of a block
+/// transparent, all p_max particles go to the opaque cells, none to the rest.
+#[test]
+fn paper_budget_goes_to_the_visible_volume() {
+    let mesh =
+        block_with(Block { dims: [4, 2, 2], lo: [-1.0; 3], hi: [1.0; 3] }, |p| if p[0] > 0.0 { 1.0 } else { 0.0 });
+    let field = mesh.field("f").unwrap();
+    let mut cam = Camera::new(
+        DVec3::new(0.0, 0.0, 6.0),
+        DVec3::ZERO,
+        DVec3::Y,
+        Projection::Perspective { view_angle: 50.0 },
+        32,
+        32,
+    )
+    .unwrap();
+    cam.fit_clipping(&mesh.bounds);
+    let view = View::new(&cam, 1);
+    // Opaque only at s = 1: cells touching x <= 0 have mean opacity < 1/2, those with x >= 0 have 1/2.
+    let tf = TransferFunction::new([0.0, 1.0], vec![(0.0, [1.0; 3])], vec![(0.0, 0.0), (0.999, 0.0), (1.0, 0.5)], 1.0)
+        .unwrap();
+    let pmax = 9_000u64;
+    let plan = Plan::new(&mesh, Scalars::of(&field, false).unwrap(), &tf, &view, Mode::Paper, pmax, 0.25).unwrap();
+    let kept: f64 = plan.cells.iter().map(|&c| mesh.volumes[c as usize] as f64).sum();
+    // Independently: the cells whose 4 vertices all have f = 1 (x > 0); any vertex at f = 0 gives
+    // a mean opacity over [0, 1] far below the threshold.
+    let opaque: f64 = (0..mesh.tets.len())
+        .filter(|&c| mesh.tets[c].iter().all(|&i| mesh.points[i as usize][0] > 0.0))
+        .map(|c| mesh.volumes[c] as f64)
+        .sum();
+    assert!(opaque > 0.0 && opaque < 0.5 * mesh.total_volume);
+    assert!((kept - opaque).abs() < 1e-6, "kept volume {kept}, expected {opaque}");
+    assert!((plan.expected_total - pmax as f64).abs() < 1e-6 * pmax as f64, "{}", plan.expected_total);
+    for (i, &c) in plan.cells.iter().enumerate() {
+        let e = mesh.volumes[c as usize] as f64 / kept * pmax as f64;
+        assert!((plan.expected[i] - e).abs() < 1e-6 * e);
+    }
+}
+
 /// Two opaque slabs: the near one hides the far one whatever order the cells come in.
 #[test]
 fn nearest_particle_wins() {

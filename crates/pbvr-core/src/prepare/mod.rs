@@ -172,6 +172,33 @@ pub struct Plan {
     pub expected_total: f64,
 }
 
+/// V_grid for paper mode: the summed volume of the cells whose mean opacity over their scalar
+/// interval reaches `skip_threshold` (those empty-space skipping keeps), whatever the view.
+pub fn visible_volume(mesh: &Mesh, scalars: Scalars, tf: &TransferFunction, skip_threshold: f64) -> Result<f64> {
+    let v: f64 = (0..mesh.tets.len())
+        .into_par_iter()
+        .map(|c| {
+            let s = scalars.at(mesh, c);
+            if s.iter().any(|v| !v.is_finite()) {
+                return 0.0;
+            }
+            let lo = s.iter().copied().fold(f32::INFINITY, f32::min) as f64;
+            let hi = s.iter().copied().fold(f32::NEG_INFINITY, f32::max) as f64;
+            if tf.mean_opacity_in(lo, hi) < skip_threshold {
+                0.0
+            } else {
+                mesh.volumes[c] as f64
+            }
+        })
+        .sum();
+    if !(v > 0.0) {
+        return Err(Error::Refused(format!(
+            "the transfer function makes every cell transparent (mean opacity below skip_threshold              {skip_threshold}): nothing to draw in paper mode"
+        )));
+    }
+    Ok(v)
+}
+
 enum Decision {
     Sample(f64, f32),
     Skip,
@@ -192,7 +219,13 @@ impl Plan {
         if mode == Mode::Paper && !(particles > 0 && (particles as f64) <= MAX_CANDIDATES) {
             return Err(Error::Refused(format!("particles must be in 1..={MAX_CANDIDATES:e}, got {particles}")));
         }
-        let per_volume = particles as f64 / mesh.total_volume;
+        // V_grid of Eq. 1 is the volume the transfer function shows: the cells that empty-space
+        // skipping keeps (view-independent), so p_max particles are spread over what is drawn and a
+        // mostly transparent mesh does not starve the visible part (docs/rendering.md).
+        let per_volume = match mode {
+            Mode::Paper => particles as f64 / visible_volume(mesh, scalars, tf, skip_threshold)?,
+            Mode::Physical => 0.0,
+        };
         let decide = |c: usize| -> (Decision, bool) {
             let s = scalars.at(mesh, c);
             if s.iter().any(|v| !v.is_finite()) {
