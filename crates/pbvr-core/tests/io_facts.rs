@@ -7,7 +7,7 @@ use serde_json::Value;
 use std::path::{Path, PathBuf};
 
 /// File endings whose readers exist (all of them once legacy and Gmsh land).
-const READERS: &[&str] = &[".vtu", ".vtk"];
+const READERS: &[&str] = &[".vtu", ".vtk", ".msh"];
 
 fn readable(p: &str) -> bool {
     READERS.iter().any(|e| p.ends_with(e))
