@@ -1,6 +1,7 @@
-//! `pbvr gen`: a deterministic tetrahedralized block with an analytic field.
+//! `pbvr gen`: a deterministic tetrahedralized block with an analytic field,
+//! written as binary VTU (appended raw, zlib).
 
-use anyhow::Result;
+use anyhow::{Context, Result};
 use std::path::PathBuf;
 
 /// Arguments of `pbvr gen`.
@@ -21,9 +22,7 @@ pub struct Args {
 pub fn run(a: Args) -> Result<()> {
     let block = pbvr_core::gen::Block::with_cells(a.cells)?;
     let mesh = block.build(&[a.field.as_str()])?;
-    anyhow::bail!(
-        "writing VTU is not available yet ({} tetrahedra generated, not written to {})",
-        mesh.tets.len(),
-        a.output.display()
-    )
+    pbvr_core::io::vtu_write::write_vtu(&a.output, &mesh).with_context(|| format!("writing {}", a.output.display()))?;
+    eprintln!("wrote {} ({} tetrahedra, {} points)", a.output.display(), mesh.tets.len(), mesh.points.len());
+    Ok(())
 }

@@ -420,7 +420,8 @@ impl Ctx<'_> {
                 if self.doc.appended_raw {
                     self.unpack(m, &self.appended[off..], want)?
                 } else {
-                    let end = self.offsets.iter().copied().find(|&o| o > off).unwrap_or(self.appended.len());
+                    let end =
+                        self.offsets.iter().copied().find(|&o| o > off).unwrap_or(usize::MAX).min(self.appended.len());
                     let mut run = &self.appended[off..end];
                     if let Some(p) = memchr::memmem::find(run, b"</AppendedData") {
                         run = &run[..p];
