@@ -148,7 +148,7 @@ fn every_readable_file_matches_facts() {
         if f["broken"].as_bool() != Some(false) || path.ends_with(".bin") || path.ends_with(".pvd") {
             continue; // broken: io_broken.rs; PLOT3D .bin: not a supported format; .pvd: below
         }
-        if !readable(path) || (path == "fighter.vtu" && cfg!(debug_assertions)) {
+        if !readable(path) {
             continue;
         }
         checked += 1;

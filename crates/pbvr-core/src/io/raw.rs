@@ -314,7 +314,12 @@ pub fn assemble(raw: RawMesh) -> Result<Loaded> {
                 let s = if c == 0 { 0 } else { offsets[c - 1] };
                 let (k, _) = kind(types[c]);
                 buf.clear();
-                split(k, &conn[s..offsets[c]], pts, &mut buf);
+                if k == Kind::Tet {
+                    let n = &conn[s..s + 4];
+                    buf.push([n[0], n[1], n[2], n[3]]);
+                } else {
+                    split(k, &conn[s..offsets[c]], pts, &mut buf);
+                }
                 for t in &buf {
                     let q = t.map(|i| pts[i as usize].map(|x| x as f64));
                     let v = signed_volume(q[0], q[1], q[2], q[3]);
