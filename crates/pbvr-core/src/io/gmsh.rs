@@ -5,9 +5,10 @@
 //! **last** block wins). Other sections are skipped. An element naming an
 //! undefined node tag is refused.
 //!
-//! Why not `mshio`: it reads only MSH 4.1 and has no `$NodeData`/`$ElementData`,
-//! which our users' files carry; this reader covers both versions in one
-//! bounded cursor (every count checked against the bytes left).
+//! Why not `mshio`: reported stale and without `$NodeData` support, which our
+//! users' files carry (not re-evaluated against the fixtures in this change);
+//! this reader covers 2.2 and 4.1 in one bounded cursor (every count checked
+//! against the bytes left).
 
 use super::raw::{RawField, RawMesh};
 use crate::error::{Error, Result};

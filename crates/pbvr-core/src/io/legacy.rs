@@ -4,10 +4,10 @@
 //! VECTORS, NORMALS, TENSORS, TEXTURE_COORDINATES, COLOR_SCALARS and FIELD
 //! arrays; METADATA blocks and dataset-level FIELD data are skipped.
 //!
-//! Why not `vtkio`: it is unmaintained for 5.1 files with METADATA blocks and
-//! `%20`-escaped names as VTK 9 writes them; this hand-written cursor is
-//! small, checks every count against the bytes left before allocating, and
-//! names the section and line of each fault.
+//! Why not `vtkio`: reported stale (not re-evaluated against our fixtures in
+//! this change); VTK 9 writes 5.1 files with METADATA blocks and `%20`-escaped
+//! names. This hand-written cursor is small, checks every count against the
+//! bytes left before allocating, and names the section and line of each fault.
 
 use super::num::{self, Ty};
 use super::raw::{RawField, RawMesh};
