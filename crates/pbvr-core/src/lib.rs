@@ -8,6 +8,7 @@ pub mod error;
 pub mod gen;
 pub mod mesh;
 pub mod picture;
+pub mod raycast;
 pub mod scene;
 
 pub use error::{Error, Result};

@@ -1,0 +1,374 @@
+//! The exact reference renderer: one ray through each pixel centre, walked
+//! from tetrahedron to tetrahedron through shared faces, entering the mesh at
+//! boundary faces found with a BVH (so non-convex meshes and holes are exact:
+//! a ray may leave and re-enter), with the emission–absorption integral of
+//! SCENE.md evaluated per piece on which colour and opacity are linear
+//! (`integrate`). Parallel over image rows with rayon.
+//!
+//! Robustness: every face and edge test is the sign of the triple product
+//! d·(a′ × b′) of the ray direction with two origin-relative vertices, which is
+//! exactly antisymmetric in floating point; two tetrahedra sharing a face, and a
+//! boundary triangle and the tetrahedron behind it, therefore agree bit for bit
+//! on whether the ray crosses it, and rays through edges or vertices neither
+//! leak nor loop (a per-ray step cap counts any failure).
+//!
+//! Camera inside the mesh: as the reference script
+//! (`shared/datasets/make/render_scene_vtk.py`), when the camera lies inside the
+//! mesh's bounding box only the tetrahedra entirely beyond the plane normal to
+//! the view direction at `near_cut` × the camera–focal distance are drawn, and
+//! rays start at front-facing boundary faces.
+
+pub mod bvh;
+pub mod integrate;
+pub mod topology;
+
+use crate::error::{Error, Result};
+use crate::mesh::{Location, Mesh};
+use crate::picture::Picture;
+use crate::scene::Scene;
+use glam::DVec3;
+use integrate::{Accum, Table};
+use rayon::prelude::*;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::time::Instant;
+use topology::{Topology, BOUNDARY, FACES};
+
+/// Transmittance below which a ray stops (the rest adds at most this much).
+pub const EARLY_TERMINATION: f64 = 1e-4;
+
+/// Knobs of the reference renderer.
+#[derive(Clone, Debug)]
+pub struct Options {
+    /// Near cut, as a fraction of the camera–focal distance, used when the
+    /// camera is inside the mesh bounds (0: never cut). 0.35 as the reference script.
+    pub near_cut: f64,
+    /// Most tetrahedra one ray may visit before it is counted as failed.
+    pub step_cap: usize,
+}
+
+impl Default for Options {
+    fn default() -> Self {
+        Options { near_cut: 0.35, step_cap: 200_000 }
+    }
+}
+
+/// What a ray-cast frame did and how long it took.
+#[derive(Clone, Debug, Default, serde::Serialize)]
+pub struct RaycastStats {
+    /// Image width.
+    pub width: u32,
+    /// Image height.
+    pub height: u32,
+    /// Tetrahedra drawn (after a near cut).
+    pub tetrahedra: usize,
+    /// Tetrahedra dropped by the near cut (camera inside the bounds).
+    pub near_cut_dropped: usize,
+    /// Boundary triangles in the BVH.
+    pub boundary_faces: usize,
+    /// Faces shared by more than two tetrahedra.
+    pub nonmanifold_faces: usize,
+    /// BVH nodes.
+    pub bvh_nodes: usize,
+    /// Rays that entered the mesh at least once.
+    pub rays_hit: u64,
+    /// Times a ray entered the mesh through a boundary face.
+    pub entries: u64,
+    /// Tetrahedra visited, over all rays.
+    pub steps: u64,
+    /// Integrated pieces (segments split at transfer-function breakpoints).
+    pub pieces: u64,
+    /// Exit faces chosen by the fallback (no face passed the sign test: rounding at an edge or vertex).
+    pub fallbacks: u64,
+    /// Rays stopped by the step cap (failures).
+    pub step_cap_hits: u64,
+    /// Rays stopped by early termination.
+    pub early_terminated: u64,
+    /// Seconds to build adjacency and BVH.
+    pub prepare_s: f64,
+    /// Seconds to trace the rays.
+    pub trace_s: f64,
+}
+
+impl RaycastStats {
+    fn add(&mut self, o: &RaycastStats) {
+        self.rays_hit += o.rays_hit;
+        self.entries += o.entries;
+        self.steps += o.steps;
+        self.pieces += o.pieces;
+        self.fallbacks += o.fallbacks;
+        self.step_cap_hits += o.step_cap_hits;
+        self.early_terminated += o.early_terminated;
+    }
+}
+
+/// Renders `scene` of `mesh` (the field named by `scene.field`) exactly.
+pub fn render(mesh: &Mesh, scene: &Scene) -> Result<(Picture, RaycastStats)> {
+    render_with(mesh, scene, &Options::default(), &|_| {})
+}
+
+/// As [`render`], calling `progress` with the fraction of rows done (from any thread).
+pub fn render_with_progress(
+    mesh: &Mesh,
+    scene: &Scene,
+    progress: &(dyn Fn(f64) + Sync),
+) -> Result<(Picture, RaycastStats)> {
+    render_with(mesh, scene, &Options::default(), progress)
+}
+
+/// As [`render_with_progress`], with explicit [`Options`].
+pub fn render_with(
+    mesh: &Mesh,
+    scene: &Scene,
+    opts: &Options,
+    progress: &(dyn Fn(f64) + Sync),
+) -> Result<(Picture, RaycastStats)> {
+    let t0 = Instant::now();
+    let field = mesh.field(&scene.field)?;
+    if field.components != 1 {
+        return Err(Error::Refused(format!(
+            "field '{}' has {} components; name a scalar (e.g. '{}_magnitude')",
+            field.name, field.components, field.name
+        )));
+    }
+    if field.nonfinite > 0 && !scene.pbvr.nonfinite_transparent {
+        return Err(Error::Refused(format!(
+            "field '{}' has {} non-finite values (set pbvr.nonfinite_transparent to draw those cells transparent)",
+            field.name, field.nonfinite
+        )));
+    }
+    let cam = scene.camera;
+    let mut stats = RaycastStats { width: cam.width, height: cam.height, ..Default::default() };
+
+    // Camera inside the bounds: keep only the tetrahedra beyond the near cut.
+    let b = mesh.bounds;
+    let inside = (0..3).all(|k| b.min[k] <= cam.position[k] && cam.position[k] <= b.max[k]);
+    let active: Option<Vec<u32>> = if inside && opts.near_cut > 0.0 {
+        let dvec = cam.focal_point - cam.position;
+        let n = dvec.normalize();
+        let origin = cam.position + n * (opts.near_cut * dvec.length());
+        let keep: Vec<u32> = (0..mesh.tets.len() as u32)
+            .into_par_iter()
+            .filter(|&t| mesh.tets[t as usize].iter().all(|&v| (DVec3::from(mesh.point(v)) - origin).dot(n) > 0.0))
+            .collect();
+        stats.near_cut_dropped = mesh.tets.len() - keep.len();
+        Some(keep)
+    } else {
+        None
+    };
+    stats.tetrahedra = active.as_ref().map_or(mesh.tets.len(), |a| a.len());
+
+    let topo = Topology::build(&mesh.tets, active.as_deref());
+    let tris: Vec<[[f32; 3]; 3]> = topo
+        .boundary
+        .iter()
+        .map(|&f| {
+            let v = mesh.tets[(f >> 2) as usize];
+            FACES[(f & 3) as usize].map(|i| mesh.points[v[i] as usize])
+        })
+        .collect();
+    let bvh = bvh::Bvh::build(&tris);
+    stats.boundary_faces = topo.boundary.len();
+    stats.nonmanifold_faces = topo.nonmanifold;
+    stats.bvh_nodes = bvh.node_count();
+
+    // Tetrahedra drawn transparent (a non-finite value at a vertex or in the cell).
+    let transparent: Vec<bool> = if field.nonfinite > 0 {
+        match field.location {
+            Location::Point => {
+                mesh.tets.par_iter().map(|t| t.iter().any(|&v| !field.values[v as usize].is_finite())).collect()
+            }
+            Location::Cell => field.values.par_iter().map(|v| !v.is_finite()).collect(),
+        }
+    } else {
+        Vec::new()
+    };
+    let tracer = Tracer {
+        mesh,
+        values: &field.values,
+        cell: field.location == Location::Cell,
+        transparent: &transparent,
+        topo: &topo,
+        bvh: &bvh,
+        table: Table::new(&scene.transfer_function),
+        step_cap: opts.step_cap,
+    };
+    stats.prepare_s = t0.elapsed().as_secs_f64();
+
+    let t1 = Instant::now();
+    let (w, h) = (cam.width as usize, cam.height as usize);
+    let bg = scene.background;
+    let mut pic = Picture::filled(cam.width, cam.height, [0.0; 3]);
+    let done = AtomicUsize::new(0);
+    let ray_stats = pic
+        .pixels
+        .par_chunks_mut(w)
+        .enumerate()
+        .map(|(j, row)| {
+            let mut st = RaycastStats::default();
+            let mut scratch = Scratch::default();
+            for (i, px) in row.iter_mut().enumerate() {
+                let (o, d) = cam.ray(i as f64 + 0.5, j as f64 + 0.5);
+                let acc = tracer.trace(o, d, &mut scratch, &mut st);
+                *px = [0, 1, 2].map(|k| (acc.color[k] + acc.transmittance * bg[k]) as f32);
+            }
+            let n = done.fetch_add(1, Ordering::Relaxed) + 1;
+            progress(n as f64 / h as f64);
+            st
+        })
+        .reduce(RaycastStats::default, |mut a, b| {
+            a.add(&b);
+            a
+        });
+    stats.add(&ray_stats);
+    stats.trace_s = t1.elapsed().as_secs_f64();
+    Ok((pic, stats))
+}
+
+#[derive(Default)]
+struct Scratch {
+    stack: Vec<u32>,
+    hits: Vec<(f64, u32, f64)>,
+}
+
+struct Tracer<'a> {
+    mesh: &'a Mesh,
+    values: &'a [f32],
+    cell: bool,
+    transparent: &'a [bool],
+    topo: &'a Topology,
+    bvh: &'a bvh::Bvh,
+    table: Table,
+    step_cap: usize,
+}
+
+/// d · (a × b): the side of edge a→b the ray passes (origin-relative points);
+/// exactly antisymmetric in a and b.
+#[inline(always)]
+fn side(d: DVec3, a: DVec3, b: DVec3) -> f64 {
+    d.dot(a.cross(b))
+}
+
+impl Tracer<'_> {
+    #[inline]
+    fn rel(&self, v: u32, o: DVec3) -> DVec3 {
+        DVec3::from(self.mesh.point(v)) - o
+    }
+
+    /// Scalar at a point of tetrahedron `t` with the given vertex weights.
+    #[inline]
+    fn scalar(&self, t: usize, verts: [u32; 3], l: [f64; 3]) -> f64 {
+        if self.cell {
+            self.values[t] as f64
+        } else {
+            (0..3).map(|k| l[k] * self.values[verts[k] as usize] as f64).sum()
+        }
+    }
+
+    fn trace(&self, o: DVec3, d: DVec3, sc: &mut Scratch, st: &mut RaycastStats) -> Accum {
+        let mut acc = Accum::default();
+        sc.hits.clear();
+        let hits = &mut sc.hits;
+        self.bvh.for_each_candidate(o.to_array(), d.to_array(), &mut sc.stack, |item| {
+            let f = self.topo.boundary[item as usize];
+            let t = (f >> 2) as usize;
+            let v = self.mesh.tets[t];
+            let vs = FACES[(f & 3) as usize].map(|i| v[i]);
+            let [a, b, c] = vs.map(|i| self.rel(i, o));
+            let (wab, wbc, wca) = (side(d, a, b), side(d, b, c), side(d, c, a));
+            // entering: the ray crosses the outward face against its normal
+            if wab <= 0.0 && wbc <= 0.0 && wca <= 0.0 {
+                let s = wab + wbc + wca;
+                if s < 0.0 {
+                    let l = [wbc / s, wca / s, wab / s];
+                    let tt = (a * l[0] + b * l[1] + c * l[2]).dot(d);
+                    if tt > 0.0 {
+                        hits.push((tt, f, self.scalar(t, vs, l)));
+                    }
+                }
+            }
+        });
+        if sc.hits.is_empty() {
+            return acc;
+        }
+        st.rays_hit += 1;
+        sc.hits.sort_unstable_by(|x, y| x.0.total_cmp(&y.0));
+        let mut t_done = f64::NEG_INFINITY;
+        let mut steps = 0usize;
+        for &(t_hit, face, s_hit) in sc.hits.iter() {
+            if t_hit < t_done {
+                continue;
+            }
+            st.entries += 1;
+            let (mut tet, mut k_in) = ((face >> 2) as usize, (face & 3) as usize);
+            let (mut t_in, mut s_in) = (t_hit, s_hit);
+            loop {
+                steps += 1;
+                if steps > self.step_cap {
+                    st.step_cap_hits += 1;
+                    st.steps += steps as u64;
+                    return acc;
+                }
+                let v = self.mesh.tets[tet];
+                let p = v.map(|i| self.rel(i, o));
+                let mut e = [[0.0f64; 4]; 4];
+                for i in 0..4 {
+                    for j in i + 1..4 {
+                        let x = side(d, p[i], p[j]);
+                        e[i][j] = x;
+                        e[j][i] = -x;
+                    }
+                }
+                let (mut best, mut best_score, mut found) = (usize::MAX, f64::NEG_INFINITY, false);
+                for k in 0..4 {
+                    if k == k_in {
+                        continue;
+                    }
+                    let [a, b, c] = FACES[k];
+                    let (x, y, z) = (e[a][b], e[b][c], e[c][a]);
+                    if x >= 0.0 && y >= 0.0 && z >= 0.0 && x + y + z > 0.0 {
+                        best = k;
+                        found = true;
+                        break;
+                    }
+                    let score = x.min(y).min(z);
+                    if score > best_score {
+                        best_score = score;
+                        best = k;
+                    }
+                }
+                if !found {
+                    st.fallbacks += 1;
+                }
+                let [a, b, c] = FACES[best];
+                let (x, y, z) = (e[b][c].max(0.0), e[c][a].max(0.0), e[a][b].max(0.0));
+                let s = x + y + z;
+                let l = if s > 0.0 { [x / s, y / s, z / s] } else { [1.0 / 3.0; 3] };
+                let t_out = (p[a] * l[0] + p[b] * l[1] + p[c] * l[2]).dot(d).max(t_in);
+                let s_out = self.scalar(tet, [v[a], v[b], v[c]], l);
+                if self.transparent.is_empty() || !self.transparent[tet] {
+                    let s0 = if self.cell { s_out } else { s_in };
+                    st.pieces += self.table.segment(s0, s_out, t_out - t_in, &mut acc) as u64;
+                    if acc.transmittance < EARLY_TERMINATION {
+                        st.early_terminated += 1;
+                        st.steps += steps as u64;
+                        return acc;
+                    }
+                }
+                let nb = self.topo.neighbor[tet * 4 + best];
+                if nb == BOUNDARY {
+                    t_done = t_out;
+                    break;
+                }
+                tet = (nb >> 2) as usize;
+                k_in = (nb & 3) as usize;
+                t_in = t_out;
+                s_in = s_out;
+            }
+        }
+        st.steps += steps as u64;
+        acc
+    }
+}
+
+#[cfg(test)]
+mod tests;
