@@ -19,6 +19,8 @@ enum Command {
     Gen(cmd::gen::Args),
     /// Load a mesh file and summarize it (counts, fields, bounds, volume, fixes).
     Info(cmd::info::Args),
+    /// Compare two PNG images: PSNR, SSIM, RMSE, mean/max error, fractions within 1 and 2 levels.
+    Compare(cmd::compare::Args),
 }
 
 fn main() {
@@ -26,6 +28,7 @@ fn main() {
     let result = match cli.command {
         Command::Gen(a) => cmd::gen::run(a),
         Command::Info(a) => cmd::info::run(a),
+        Command::Compare(a) => cmd::compare::run(a),
     };
     if let Err(e) = result {
         eprintln!("pbvr: error: {e:#}");

@@ -1,4 +1,5 @@
 //! One module per subcommand.
 
+pub mod compare;
 pub mod gen;
 pub mod info;
