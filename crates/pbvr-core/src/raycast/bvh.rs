@@ -1,11 +1,12 @@
 //! A bounding volume hierarchy over the mesh's boundary triangles: median
 //! split on the longest centroid axis, up to [`LEAF`] triangles per leaf.
-//! Queries report every triangle whose box a ray's box test passes; the exact
-//! (watertight) triangle test is the ray caster's own.
+//! Queries return the nearest hit beyond a distance (front-to-back, pruned);
+//! the exact (watertight) triangle test is the caller's.
 //!
 //! Own code rather than a crate: the build is ~60 lines, the boxes are f32
-//! from f32 points (exact), and the all-hits traversal the walk needs is not
-//! the closest-hit query the common crates optimise for.
+//! from f32 points (exact), and the query takes the caller's triangle test
+//! (origin-relative triple products shared with the tetrahedron walk), which a
+//! crate's own ray–triangle test would not match bit for bit.
 
 /// Most triangles in a leaf.
 pub const LEAF: usize = 4;
@@ -95,54 +96,92 @@ impl Bvh {
         self.nodes.len()
     }
 
-    /// Calls `f` with every item whose leaf box the ray `o + t d`, t in
-    /// `[0, ∞)`, passes through; `stack` is scratch space.
-    pub fn for_each_candidate(&self, o: [f64; 3], d: [f64; 3], stack: &mut Vec<u32>, mut f: impl FnMut(u32)) {
+    /// The nearest item the ray `o + t d` hits with t ≥ `t_min`: `test(item)`
+    /// returns the hit distance or `None`. Front-to-back traversal, pruned by
+    /// the best hit so far; `stack` is scratch space.
+    pub fn first_hit(
+        &self,
+        o: [f64; 3],
+        d: [f64; 3],
+        t_min: f64,
+        stack: &mut Vec<(u32, f64)>,
+        mut test: impl FnMut(u32) -> Option<f64>,
+    ) -> Option<(f64, u32)> {
         let inv = d.map(|x| 1.0 / x);
+        let mut best: Option<(f64, u32)> = None;
+        let mut best_t = f64::INFINITY;
         stack.clear();
-        stack.push(0);
-        while let Some(n) = stack.pop() {
-            let node = &self.nodes[n as usize];
-            if !slab(node, o, inv) {
+        if let Some(t) = slab(&self.nodes[0], o, inv, t_min, best_t) {
+            stack.push((0, t));
+        }
+        while let Some((n, t_near)) = stack.pop() {
+            if t_near > best_t {
                 continue;
             }
+            let node = &self.nodes[n as usize];
             if node.count > 0 {
                 for &it in &self.items[node.first as usize..(node.first + node.count) as usize] {
-                    f(it);
+                    if let Some(t) = test(it) {
+                        if t >= t_min && t < best_t {
+                            best_t = t;
+                            best = Some((t, it));
+                        }
+                    }
                 }
             } else {
-                stack.push(node.first);
-                stack.push(node.first + 1);
+                let (l, r) = (node.first, node.first + 1);
+                let tl = slab(&self.nodes[l as usize], o, inv, t_min, best_t);
+                let tr = slab(&self.nodes[r as usize], o, inv, t_min, best_t);
+                match (tl, tr) {
+                    (Some(a), Some(b)) => {
+                        // push the far child first so the near one is popped next
+                        if a <= b {
+                            stack.push((r, b));
+                            stack.push((l, a));
+                        } else {
+                            stack.push((l, a));
+                            stack.push((r, b));
+                        }
+                    }
+                    (Some(a), None) => stack.push((l, a)),
+                    (None, Some(b)) => stack.push((r, b)),
+                    (None, None) => {}
+                }
             }
         }
+        best
     }
 }
 
-/// Ray–box test in f64 with a small relative padding, so that a ray grazing a
-/// box edge is kept (the triangle test decides).
+/// Ray–box test in f64 over t in [t0, t1], with a small relative padding so
+/// that a ray grazing a box edge is kept (the triangle test decides); returns
+/// the entry distance.
 #[inline]
-fn slab(n: &Node, o: [f64; 3], inv: [f64; 3]) -> bool {
-    let (mut t0, mut t1) = (0.0f64, f64::INFINITY);
+fn slab(n: &Node, o: [f64; 3], inv: [f64; 3], mut t0: f64, mut t1: f64) -> Option<f64> {
     for k in 0..3 {
         let pad = 1e-6 * (n.max[k] as f64 - n.min[k] as f64).abs() + 1e-30;
         let lo = n.min[k] as f64 - pad;
         let hi = n.max[k] as f64 + pad;
         if inv[k].is_infinite() {
             if o[k] < lo || o[k] > hi {
-                return false;
+                return None;
             }
             continue;
         }
         let a = (lo - o[k]) * inv[k];
         let b = (hi - o[k]) * inv[k];
         let (a, b) = if a <= b { (a, b) } else { (b, a) };
-        t0 = t0.max(a);
-        t1 = t1.min(b);
-        if t0 > t1 {
-            return false;
+        if a > t0 {
+            t0 = a;
+        }
+        if b < t1 {
+            t1 = b;
+        }
+        if !(t0 <= t1) {
+            return None;
         }
     }
-    true
+    Some(t0)
 }
 
 #[cfg(test)]
@@ -161,12 +200,20 @@ mod tests {
         }
         let bvh = Bvh::build(&tris);
         let mut stack = Vec::new();
-        let mut got = Vec::new();
-        bvh.for_each_candidate([3.2, 4.1, 5.0], [0.0, 0.0, -1.0], &mut stack, |i| got.push(i));
-        assert!(got.contains(&(3 * 10 + 4)));
-        assert!(got.len() < 20, "{}", got.len());
-        got.clear();
-        bvh.for_each_candidate([3.2, 4.1, 5.0], [0.0, 0.0, 1.0], &mut stack, |i| got.push(i));
-        assert!(got.is_empty());
+        let tested = std::cell::Cell::new(0);
+        // exact test of the unit triangle with lower-left corner (i, j) in the plane z = 0
+        let hit = |o: [f64; 3], d: [f64; 3], it: u32| {
+            tested.set(tested.get() + 1);
+            let t = -o[2] / d[2];
+            let (x, y) = (o[0] + t * d[0] - (it / 10) as f64, o[1] + t * d[1] - (it % 10) as f64);
+            (x >= 0.0 && y >= 0.0 && x + y <= 1.0).then_some(t)
+        };
+        let (o, d) = ([3.2, 4.1, 5.0], [0.0, 0.0, -1.0]);
+        let got = bvh.first_hit(o, d, 0.0, &mut stack, |i| hit(o, d, i));
+        assert_eq!(got, Some((5.0, 3 * 10 + 4)));
+        assert!(tested.get() < 20, "{}", tested.get());
+        assert_eq!(bvh.first_hit(o, d, 5.5, &mut stack, |i| hit(o, d, i)), None);
+        let d = [0.0, 0.0, 1.0];
+        assert_eq!(bvh.first_hit(o, d, 0.0, &mut stack, |i| hit(o, d, i)), None);
     }
 }

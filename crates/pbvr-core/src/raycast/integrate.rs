@@ -54,14 +54,19 @@ impl Table {
     /// Colour and opacity at scalar `s` (clamped outside the breakpoints).
     #[inline]
     pub fn eval(&self, s: f64) -> ([f64; 3], f64) {
+        self.eval_at(self.xs.partition_point(|&x| x <= s), s)
+    }
+
+    /// As [`Table::eval`], given `i` = the number of breakpoints ≤ `s`.
+    #[inline]
+    fn eval_at(&self, i: usize, s: f64) -> ([f64; 3], f64) {
         let n = self.xs.len();
-        if !(s > self.xs[0]) {
+        if i == 0 {
             return (self.rgb[0], self.a[0]);
         }
-        if s >= self.xs[n - 1] {
+        if i >= n {
             return (self.rgb[n - 1], self.a[n - 1]);
         }
-        let i = self.xs.partition_point(|&x| x <= s);
         let (x0, x1) = (self.xs[i - 1], self.xs[i]);
         let w = (s - x0) / (x1 - x0);
         let (c0, c1) = (self.rgb[i - 1], self.rgb[i]);
@@ -72,49 +77,56 @@ impl Table {
     /// Composites the segment of length `len` on which the scalar goes linearly
     /// from `s0` to `s1` onto `acc` (colour so far, transmittance so far), front to back.
     /// Returns the number of pieces integrated.
+    #[inline]
     pub fn segment(&self, s0: f64, s1: f64, len: f64, acc: &mut Accum) -> usize {
         if !(len > 0.0) {
             return 0;
         }
-        let (lo, hi) = if s0 <= s1 { (s0, s1) } else { (s1, s0) };
-        let j0 = self.xs.partition_point(|&x| x <= lo);
-        let j1 = self.xs.partition_point(|&x| x < hi);
-        let mut x_start = 0.0;
-        let mut ev0 = self.eval(s0);
-        let mut pieces = 0;
-        let mut emit = |ev1: ([f64; 3], f64), x_end: f64, acc: &mut Accum| {
+        let i0 = self.xs.partition_point(|&x| x <= s0);
+        let i1 = if s1 == s0 { i0 } else { self.xs.partition_point(|&x| x <= s1) };
+        let ev0 = self.eval_at(i0, s0);
+        let ev1 = self.eval_at(i1, s1);
+        if i0 == i1 {
+            // no breakpoint inside: one piece (nothing at all when transparent)
+            if ev0.1 > 0.0 || ev1.1 > 0.0 {
+                composite(acc, piece(len, ev0.0, ev0.1, ev1.0, ev1.1, self.unit));
+            }
+            return 1;
+        }
+        let (mut x_start, mut prev, mut pieces) = (0.0, ev0, 0);
+        let ds = s1 - s0;
+        let mut emit = |next: ([f64; 3], f64), x_end: f64, acc: &mut Accum| {
             let l = x_end - x_start;
             if l > 0.0 {
-                let (e, t) = piece(l, ev0.0, ev0.1, ev1.0, ev1.1, self.unit);
-                for k in 0..3 {
-                    acc.color[k] += acc.transmittance * e[k];
+                if prev.1 > 0.0 || next.1 > 0.0 {
+                    composite(acc, piece(l, prev.0, prev.1, next.0, next.1, self.unit));
                 }
-                acc.transmittance *= t;
                 pieces += 1;
             }
             x_start = x_end;
-            ev0 = ev1;
+            prev = next;
         };
-        let ds = s1 - s0;
-        if j1 > j0 && ds != 0.0 {
-            let mut place = |j: usize, acc: &mut Accum| {
-                let x = self.xs[j];
-                let xt = ((x - s0) / ds * len).clamp(0.0, len);
-                emit((self.rgb[j], self.a[j]), xt, acc);
-            };
-            if ds > 0.0 {
-                for j in j0..j1 {
-                    place(j, acc);
-                }
-            } else {
-                for j in (j0..j1).rev() {
-                    place(j, acc);
-                }
-            }
+        let mut place = |j: usize, acc: &mut Accum| {
+            let xt = ((self.xs[j] - s0) / ds * len).clamp(0.0, len);
+            emit((self.rgb[j], self.a[j]), xt, acc);
+        };
+        // breakpoints strictly between the ends, in the order the ray meets them
+        if i1 > i0 {
+            (i0..i1).for_each(|j| place(j, acc));
+        } else {
+            (i1..i0).rev().for_each(|j| place(j, acc));
         }
-        emit(self.eval(s1), len, acc);
+        emit(ev1, len, acc);
         pieces
     }
+}
+
+#[inline]
+fn composite(acc: &mut Accum, (e, t): ([f64; 3], f64)) {
+    for k in 0..3 {
+        acc.color[k] += acc.transmittance * e[k];
+    }
+    acc.transmittance *= t;
 }
 
 /// Front-to-back compositing state of one ray.

@@ -226,8 +226,8 @@ pub fn render_with(
 
 #[derive(Default)]
 struct Scratch {
-    stack: Vec<u32>,
-    hits: Vec<(f64, u32, f64)>,
+    stack: Vec<(u32, f64)>,
+    entered: Vec<u32>,
 }
 
 struct Tracer<'a> {
@@ -266,107 +266,127 @@ impl Tracer<'_> {
 
     fn trace(&self, o: DVec3, d: DVec3, sc: &mut Scratch, st: &mut RaycastStats) -> Accum {
         let mut acc = Accum::default();
-        sc.hits.clear();
-        let hits = &mut sc.hits;
-        self.bvh.for_each_candidate(o.to_array(), d.to_array(), &mut sc.stack, |item| {
-            let f = self.topo.boundary[item as usize];
-            let t = (f >> 2) as usize;
-            let v = self.mesh.tets[t];
-            let vs = FACES[(f & 3) as usize].map(|i| v[i]);
-            let [a, b, c] = vs.map(|i| self.rel(i, o));
-            let (wab, wbc, wca) = (side(d, a, b), side(d, b, c), side(d, c, a));
-            // entering: the ray crosses the outward face against its normal
-            if wab <= 0.0 && wbc <= 0.0 && wca <= 0.0 {
-                let s = wab + wbc + wca;
-                if s < 0.0 {
-                    let l = [wbc / s, wca / s, wab / s];
-                    let tt = (a * l[0] + b * l[1] + c * l[2]).dot(d);
-                    if tt > 0.0 {
-                        hits.push((tt, f, self.scalar(t, vs, l)));
-                    }
-                }
-            }
-        });
-        if sc.hits.is_empty() {
-            return acc;
-        }
-        st.rays_hit += 1;
-        sc.hits.sort_unstable_by(|x, y| x.0.total_cmp(&y.0));
-        let mut t_done = f64::NEG_INFINITY;
+        let mut t_done = 0.0;
         let mut steps = 0usize;
-        for &(t_hit, face, s_hit) in sc.hits.iter() {
-            if t_hit < t_done {
-                continue;
+        sc.entered.clear();
+        while let Some((t_hit, face, s_hit)) = self.next_entry(o, d, t_done, sc) {
+            sc.entered.push(face);
+            if sc.entered.len() == 1 {
+                st.rays_hit += 1;
             }
-            st.entries += 1;
-            let (mut tet, mut k_in) = ((face >> 2) as usize, (face & 3) as usize);
-            let (mut t_in, mut s_in) = (t_hit, s_hit);
-            loop {
-                steps += 1;
-                if steps > self.step_cap {
-                    st.step_cap_hits += 1;
-                    st.steps += steps as u64;
-                    return acc;
-                }
-                let v = self.mesh.tets[tet];
-                let p = v.map(|i| self.rel(i, o));
-                let mut e = [[0.0f64; 4]; 4];
-                for i in 0..4 {
-                    for j in i + 1..4 {
-                        let x = side(d, p[i], p[j]);
-                        e[i][j] = x;
-                        e[j][i] = -x;
-                    }
-                }
-                let (mut best, mut best_score, mut found) = (usize::MAX, f64::NEG_INFINITY, false);
-                for k in 0..4 {
-                    if k == k_in {
-                        continue;
-                    }
-                    let [a, b, c] = FACES[k];
-                    let (x, y, z) = (e[a][b], e[b][c], e[c][a]);
-                    if x >= 0.0 && y >= 0.0 && z >= 0.0 && x + y + z > 0.0 {
-                        best = k;
-                        found = true;
-                        break;
-                    }
-                    let score = x.min(y).min(z);
-                    if score > best_score {
-                        best_score = score;
-                        best = k;
-                    }
-                }
-                if !found {
-                    st.fallbacks += 1;
-                }
-                let [a, b, c] = FACES[best];
-                let (x, y, z) = (e[b][c].max(0.0), e[c][a].max(0.0), e[a][b].max(0.0));
-                let s = x + y + z;
-                let l = if s > 0.0 { [x / s, y / s, z / s] } else { [1.0 / 3.0; 3] };
-                let t_out = (p[a] * l[0] + p[b] * l[1] + p[c] * l[2]).dot(d).max(t_in);
-                let s_out = self.scalar(tet, [v[a], v[b], v[c]], l);
-                if self.transparent.is_empty() || !self.transparent[tet] {
-                    let s0 = if self.cell { s_out } else { s_in };
-                    st.pieces += self.table.segment(s0, s_out, t_out - t_in, &mut acc) as u64;
-                    if acc.transmittance < EARLY_TERMINATION {
-                        st.early_terminated += 1;
-                        st.steps += steps as u64;
-                        return acc;
-                    }
-                }
-                let nb = self.topo.neighbor[tet * 4 + best];
-                if nb == BOUNDARY {
-                    t_done = t_out;
-                    break;
-                }
-                tet = (nb >> 2) as usize;
-                k_in = (nb & 3) as usize;
-                t_in = t_out;
-                s_in = s_out;
+            match self.walk(o, d, (t_hit, face, s_hit), &mut steps, &mut acc, st) {
+                Some(t_exit) => t_done = t_exit,
+                None => break,
             }
         }
         st.steps += steps as u64;
         acc
+    }
+
+    /// The nearest boundary face the ray enters at t ≥ `t_min` (not one it
+    /// entered before): (t, face, scalar there).
+    #[inline(never)]
+    fn next_entry(&self, o: DVec3, d: DVec3, t_min: f64, sc: &mut Scratch) -> Option<(f64, u32, f64)> {
+        let entered = &sc.entered;
+        let (t, item) = self.bvh.first_hit(o.to_array(), d.to_array(), t_min, &mut sc.stack, |item| {
+            let f = self.topo.boundary[item as usize];
+            let v = self.mesh.tets[(f >> 2) as usize];
+            let [a, b, c] = FACES[(f & 3) as usize].map(|i| self.rel(v[i], o));
+            let (wab, wbc, wca) = (side(d, a, b), side(d, b, c), side(d, c, a));
+            // entering: the ray crosses the outward face against its normal
+            let s = wab + wbc + wca;
+            if wab <= 0.0 && wbc <= 0.0 && wca <= 0.0 && s < 0.0 && !entered.contains(&f) {
+                Some((a * (wbc / s) + b * (wca / s) + c * (wab / s)).dot(d)).filter(|&t| t > 0.0)
+            } else {
+                None
+            }
+        })?;
+        let f = self.topo.boundary[item as usize];
+        let tet = (f >> 2) as usize;
+        let v = self.mesh.tets[tet];
+        let vs = FACES[(f & 3) as usize].map(|i| v[i]);
+        let [a, b, c] = vs.map(|i| self.rel(i, o));
+        let (wab, wbc, wca) = (side(d, a, b), side(d, b, c), side(d, c, a));
+        let s = wab + wbc + wca;
+        Some((t, f, self.scalar(tet, vs, [wbc / s, wca / s, wab / s])))
+    }
+
+    /// Walks from an entering hit to the boundary face where the ray leaves,
+    /// compositing; returns the exit distance, or `None` when the ray is done
+    /// (early termination or the step cap).
+    #[inline(never)]
+    fn walk(
+        &self,
+        o: DVec3,
+        d: DVec3,
+        (t_hit, face, s_hit): (f64, u32, f64),
+        steps: &mut usize,
+        acc: &mut Accum,
+        st: &mut RaycastStats,
+    ) -> Option<f64> {
+        st.entries += 1;
+        let (mut tet, mut k_in) = ((face >> 2) as usize, (face & 3) as usize);
+        let (mut t_in, mut s_in) = (t_hit, s_hit);
+        loop {
+            *steps += 1;
+            if *steps > self.step_cap {
+                st.step_cap_hits += 1;
+                return None;
+            }
+            let v = self.mesh.tets[tet];
+            let p = v.map(|i| self.rel(i, o));
+            let mut e = [[0.0f64; 4]; 4];
+            for i in 0..4 {
+                for j in i + 1..4 {
+                    let x = side(d, p[i], p[j]);
+                    e[i][j] = x;
+                    e[j][i] = -x;
+                }
+            }
+            let (mut best, mut best_score, mut found) = (usize::MAX, f64::NEG_INFINITY, false);
+            for k in 0..4 {
+                if k == k_in {
+                    continue;
+                }
+                let [a, b, c] = FACES[k];
+                let (x, y, z) = (e[a][b], e[b][c], e[c][a]);
+                if x >= 0.0 && y >= 0.0 && z >= 0.0 && x + y + z > 0.0 {
+                    best = k;
+                    found = true;
+                    break;
+                }
+                let score = x.min(y).min(z);
+                if score > best_score {
+                    best_score = score;
+                    best = k;
+                }
+            }
+            if !found {
+                st.fallbacks += 1;
+            }
+            let [a, b, c] = FACES[best];
+            let (x, y, z) = (e[b][c].max(0.0), e[c][a].max(0.0), e[a][b].max(0.0));
+            let s = x + y + z;
+            let l = if s > 0.0 { [x / s, y / s, z / s] } else { [1.0 / 3.0; 3] };
+            let t_out = (p[a] * l[0] + p[b] * l[1] + p[c] * l[2]).dot(d).max(t_in);
+            let s_out = self.scalar(tet, [v[a], v[b], v[c]], l);
+            if self.transparent.is_empty() || !self.transparent[tet] {
+                let s0 = if self.cell { s_out } else { s_in };
+                st.pieces += self.table.segment(s0, s_out, t_out - t_in, acc) as u64;
+                if acc.transmittance < EARLY_TERMINATION {
+                    st.early_terminated += 1;
+                    return None;
+                }
+            }
+            let nb = self.topo.neighbor[tet * 4 + best];
+            if nb == BOUNDARY {
+                return Some(t_out);
+            }
+            tet = (nb >> 2) as usize;
+            k_in = (nb & 3) as usize;
+            t_in = t_out;
+            s_in = s_out;
+        }
     }
 }
 
