@@ -1,6 +1,6 @@
 //! `pbvr compare`: image metrics between two PNGs (see `pbvr_core::compare`).
 
-use anyhow::{Context, Result};
+use anyhow::{anyhow, Result};
 use pbvr_core::compare::{self, Rgb8};
 use std::path::PathBuf;
 
@@ -23,8 +23,8 @@ pub struct Args {
 
 /// Runs `pbvr compare`.
 pub fn run(a: Args) -> Result<()> {
-    let ia = Rgb8::load(&a.a).with_context(|| format!("reading {}", a.a.display()))?;
-    let ib = Rgb8::load(&a.b).with_context(|| format!("reading {}", a.b.display()))?;
+    let ia = Rgb8::load(&a.a).map_err(|e| anyhow!("reading {e}"))?;
+    let ib = Rgb8::load(&a.b).map_err(|e| anyhow!("reading {e}"))?;
     let m = compare::compare(&ia, &ib)?;
     if let Some(out) = &a.diff {
         compare::diff_image(&ia, &ib)?.save(out)?;

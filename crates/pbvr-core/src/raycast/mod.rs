@@ -33,6 +33,9 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
 use topology::{Topology, BOUNDARY, FACES};
 
+/// Side of the pixel tiles traced together.
+const TILE: usize = 8;
+
 /// Transmittance below which a ray stops (the rest adds at most this much).
 pub const EARLY_TERMINATION: f64 = 1e-4;
 
@@ -199,19 +202,27 @@ pub fn render_with(
     let bg = scene.background;
     let mut pic = Picture::filled(cam.width, cam.height, [0.0; 3]);
     let done = AtomicUsize::new(0);
+    // Bands of TILE rows in parallel; inside a band, TILE x TILE tiles, so that
+    // consecutive rays visit mostly the same tetrahedra (cache locality).
     let ray_stats = pic
         .pixels
-        .par_chunks_mut(w)
+        .par_chunks_mut(w * TILE)
         .enumerate()
-        .map(|(j, row)| {
+        .map(|(band, rows)| {
             let mut st = RaycastStats::default();
             let mut scratch = Scratch::default();
-            for (i, px) in row.iter_mut().enumerate() {
-                let (o, d) = cam.ray(i as f64 + 0.5, j as f64 + 0.5);
-                let acc = tracer.trace(o, d, &mut scratch, &mut st);
-                *px = [0, 1, 2].map(|k| (acc.color[k] + acc.transmittance * bg[k]) as f32);
+            let nrows = rows.len() / w;
+            for x0 in (0..w).step_by(TILE) {
+                for r in 0..nrows {
+                    let j = band * TILE + r;
+                    for i in x0..(x0 + TILE).min(w) {
+                        let (o, d) = cam.ray(i as f64 + 0.5, j as f64 + 0.5);
+                        let acc = tracer.trace(o, d, &mut scratch, &mut st);
+                        rows[r * w + i] = [0, 1, 2].map(|k| (acc.color[k] + acc.transmittance * bg[k]) as f32);
+                    }
+                }
             }
-            let n = done.fetch_add(1, Ordering::Relaxed) + 1;
+            let n = done.fetch_add(nrows, Ordering::Relaxed) + nrows;
             progress(n as f64 / h as f64);
             st
         })
