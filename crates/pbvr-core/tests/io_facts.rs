@@ -7,7 +7,7 @@ use serde_json::Value;
 use std::path::{Path, PathBuf};
 
 /// File endings whose readers exist (all of them once legacy and Gmsh land).
-const READERS: &[&str] = &[".vtu"];
+const READERS: &[&str] = &[".vtu", ".vtk", ".msh"];
 
 fn readable(p: &str) -> bool {
     READERS.iter().any(|e| p.ends_with(e))
@@ -148,7 +148,7 @@ fn every_readable_file_matches_facts() {
         if f["broken"].as_bool() != Some(false) || path.ends_with(".bin") || path.ends_with(".pvd") {
             continue; // broken: io_broken.rs; PLOT3D .bin: not a supported format; .pvd: below
         }
-        if !readable(path) || (path == "fighter.vtu" && cfg!(debug_assertions)) {
+        if !readable(path) {
             continue;
         }
         checked += 1;
