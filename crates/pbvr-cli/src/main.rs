@@ -23,6 +23,8 @@ enum Command {
     Render(cmd::render::Args),
     /// Render a built-in generated dataset (no files needed) to a PNG.
     Demo(cmd::demo::Args),
+    /// Compare two PNG images: PSNR, SSIM, RMSE, mean/max error, fractions within 1 and 2 levels.
+    Compare(cmd::compare::Args),
 }
 
 fn main() {
@@ -32,6 +34,7 @@ fn main() {
         Command::Info(a) => cmd::info::run(a),
         Command::Render(a) => cmd::render::run(a),
         Command::Demo(a) => cmd::demo::run(a),
+        Command::Compare(a) => cmd::compare::run(a),
     };
     if let Err(e) = result {
         eprintln!("pbvr: error: {e:#}");

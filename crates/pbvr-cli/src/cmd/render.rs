@@ -93,9 +93,60 @@ pub struct Args {
     output: PathBuf,
     #[command(flatten)]
     overrides: Overrides,
+    /// Renderer: particles (PBVR, the default) or raycast (the exact reference: one ray
+    /// through each pixel centre, emission–absorption integrated exactly per tetrahedron).
+    #[arg(long, value_parser = ["particles", "raycast"], default_value = "particles")]
+    method: String,
     /// Print one JSON object on stdout instead of the summary.
     #[arg(long)]
     json: bool,
+}
+
+/// Renders with the exact ray caster (a progress bar on a terminal), writes `output`, reports.
+fn raycast_and_report(mesh: &Mesh, scene: &Scene, threads: Option<usize>, output: &Path, json: bool) -> Result<()> {
+    use std::io::IsTerminal;
+    let bar = if std::io::stderr().is_terminal() {
+        let b = indicatif::ProgressBar::new(1000);
+        b.set_style(
+            indicatif::ProgressStyle::with_template("ray casting [{bar:40}] {percent}% {eta}")
+                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+        );
+        b
+    } else {
+        indicatif::ProgressBar::hidden()
+    };
+    let progress = |f: f64| bar.set_position((f.clamp(0.0, 1.0) * 1000.0) as u64);
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads.unwrap_or(0)).build()?;
+    let t = Instant::now();
+    let (pic, stats) = pool.install(|| pbvr_core::raycast::render_with_progress(mesh, scene, &progress))?;
+    let frame_ms = t.elapsed().as_secs_f64() * 1e3;
+    bar.finish_and_clear();
+    pic.save_png(output)?;
+    if json {
+        let mut v = serde_json::to_value(&stats)?;
+        if let Value::Object(m) = &mut v {
+            m.insert("method".into(), json!("raycast"));
+            m.insert("frame_ms".into(), json!(frame_ms));
+            m.insert("threads".into(), json!(pool.current_num_threads()));
+            m.insert("output".into(), json!(output.display().to_string()));
+        }
+        println!("{v}");
+    } else {
+        println!(
+            "{}: {}x{} ray cast, {} tetrahedra, {} rays hit, {} tet steps, {} pieces, {} fallbacks, {} step-cap failures; {:.1} ms",
+            output.display(),
+            stats.width,
+            stats.height,
+            stats.tetrahedra,
+            stats.rays_hit,
+            stats.steps,
+            stats.pieces,
+            stats.fallbacks,
+            stats.step_cap_hits,
+            frame_ms
+        );
+    }
+    Ok(())
 }
 
 /// Renders `scene` of `mesh`, writes `output`, and prints the summary or JSON.
@@ -158,6 +209,9 @@ pub fn run(a: Args) -> Result<()> {
     let t = Instant::now();
     let loaded = crate::cmd::info::load_with_bar(&scene.mesh)?;
     let load_ms = t.elapsed().as_secs_f64() * 1e3;
+    if a.method == "raycast" {
+        return raycast_and_report(&loaded.mesh, &scene, a.overrides.threads, &a.output, a.json);
+    }
     render_and_report(&loaded.mesh, &scene, a.overrides.threads, &a.output, a.json, load_ms)?;
     Ok(())
 }
