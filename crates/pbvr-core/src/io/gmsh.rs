@@ -5,8 +5,9 @@
 //! **last** block wins). Other sections are skipped. An element naming an
 //! undefined node tag is refused.
 //!
-//! Why not `mshio`: reported stale and without `$NodeData` support, which our
-//! users' files carry (not re-evaluated against the fixtures in this change);
+//! Why not `mshio`: checked (mshio 0.4, docs/formats.md): it reads MSH 4.1 only
+//! (both 2.2 fixtures fail) and has no `$NodeData`/`$ElementData`, which our
+//! users' files carry;
 //! this reader covers 2.2 and 4.1 in one bounded cursor (every count checked
 //! against the bytes left).
 

@@ -4,9 +4,10 @@
 //! VECTORS, NORMALS, TENSORS, TEXTURE_COORDINATES, COLOR_SCALARS and FIELD
 //! arrays; METADATA blocks and dataset-level FIELD data are skipped.
 //!
-//! Why not `vtkio`: reported stale (not re-evaluated against our fixtures in
-//! this change); VTK 9 writes 5.1 files with METADATA blocks and `%20`-escaped
-//! names. This hand-written cursor is small, checks every count against the
+//! Why not `vtkio`: checked (vtkio 0.6, docs/formats.md): it fails on every
+//! 5.1 file (`OFFSETS`/`CONNECTIVITY`), on `post.vtk` (3.0 binary) and on
+//! `notch_stress.vtk`; VTK 9 writes 5.1 files with METADATA blocks and
+//! `%20`-escaped names. This hand-written cursor is small, checks every count against the
 //! bytes left before allocating, and names the section and line of each fault.
 
 use super::num::{self, Ty};
