@@ -2,8 +2,8 @@
 //! raw, UInt32/UInt64 headers, zlib blocks decompressed in parallel), `.pvtu`
 //! (pieces merged) and `.pvd` (a time series; the first dataset is loaded).
 //!
-//! Why not `vtkio`: checked (vtkio 0.6, docs/formats.md): it fails on 18 of
-//! our 33 readable VTU files, among them `rfa.vtu`, `fighter.vtu`, every
+//! Why not `vtkio`: checked (vtkio 0.6, docs/formats.md): it fails on 20 of
+//! our 34 readable VTU files, among them `rfa.vtu`, `fighter.vtu`, every
 //! meshio-written file and most zlib files. So the XML header is parsed here with `quick-xml`
 //! (only the part before `<AppendedData>`), the payloads with `base64` and
 //! `flate2`, and every count is checked against the bytes present before
