@@ -25,6 +25,8 @@ enum Command {
     Demo(cmd::demo::Args),
     /// Compare two PNG images: PSNR, SSIM, RMSE, mean/max error, fractions within 1 and 2 levels.
     Compare(cmd::compare::Args),
+    /// Convergence figures: PSNR vs ensembles, subpixel level, p_max, layers, equal time (docs/quality.md).
+    Converge(cmd::converge::Args),
 }
 
 fn main() {
@@ -35,6 +37,7 @@ fn main() {
         Command::Render(a) => cmd::render::run(a),
         Command::Demo(a) => cmd::demo::run(a),
         Command::Compare(a) => cmd::compare::run(a),
+        Command::Converge(a) => cmd::converge::run(a),
     };
     if let Err(e) = result {
         eprintln!("pbvr: error: {e:#}");

@@ -261,7 +261,7 @@ mod tests {
         let m = compare(&a, &c).unwrap();
         assert!((m.within_1 - 0.75).abs() < 1e-12 && (m.within_2 - 1.0).abs() < 1e-12);
         let mse = (4.0 + 1.0) / 4.0 / 3.0;
-        assert!((m.psnr - 10.0 * (65025.0 / mse as f64).log10()).abs() < 1e-9);
+        assert!((m.psnr - 10.0 * (65025.0f64 / mse).log10()).abs() < 1e-9);
     }
 
     #[test]

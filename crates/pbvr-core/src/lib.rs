@@ -18,6 +18,7 @@ pub mod rng;
 pub mod sample;
 pub mod scene;
 pub mod splat;
+pub mod superimpose;
 
 pub use error::{Error, Result};
 pub use mesh::{Field, Location, Mesh};

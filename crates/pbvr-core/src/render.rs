@@ -45,6 +45,8 @@ pub struct RenderStats {
     pub subpixel_level: u32,
     /// Passes averaged.
     pub ensembles: u32,
+    /// Depth layers per subpixel (3D superimposing; 1 = nearest only).
+    pub layers: u32,
     /// Seed.
     pub seed: u32,
     /// p_max (paper mode only).
@@ -152,7 +154,7 @@ impl<'a> Renderer<'a> {
     }
 
     /// Samples and splats ensemble `ensemble` into `buffer` (which is not cleared).
-    pub fn splat(&self, ensemble: u32, buffer: &SplatBuffer) -> SampleStats {
+    pub fn splat(&self, ensemble: u32, buffer: &impl crate::splat::layers::SplatTarget) -> SampleStats {
         let offsets = self.plan.offsets(self.seed, ensemble);
         let sampler =
             Sampler { mesh: self.mesh, scalars: self.scalars, view: &self.view, weight: &self.weight, seed: self.seed };
@@ -187,6 +189,9 @@ fn ms(t: Instant) -> f64 {
 }
 
 fn render_here(mesh: &Mesh, scene: &Scene) -> Result<(Picture, RenderStats)> {
+    if scene.pbvr.layers > 1 {
+        return crate::superimpose::render_layered(mesh, scene);
+    }
     let t0 = Instant::now();
     let field = mesh.field(&scene.field)?;
     let r = Renderer::new(mesh, scene, &field)?;
@@ -215,6 +220,7 @@ fn render_here(mesh: &Mesh, scene: &Scene) -> Result<(Picture, RenderStats)> {
         height: cam.height,
         subpixel_level: r.view.level,
         ensembles: ens,
+        layers: 1,
         seed: r.seed,
         particles: if r.plan.mode == Mode::Paper { scene.pbvr.particles } else { None },
         cells_total: ps.cells_total,

@@ -1,6 +1,7 @@
 //! One module per subcommand.
 
 pub mod compare;
+pub mod converge;
 pub mod demo;
 pub mod gen;
 pub mod info;

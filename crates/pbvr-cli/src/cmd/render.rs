@@ -29,6 +29,9 @@ pub struct Overrides {
     /// Seed of the random streams.
     #[arg(long)]
     pub seed: Option<u32>,
+    /// Depth layers per subpixel, 1..=64 (3D superimposing, docs/superimposing.md).
+    #[arg(long)]
+    pub layers: Option<u32>,
     /// Image size WxH (the view angle or parallel scale is kept).
     #[arg(long)]
     pub size: Option<String>,
@@ -67,6 +70,12 @@ impl Overrides {
         }
         if let Some(s) = self.seed {
             p.seed = s;
+        }
+        if let Some(k) = self.layers {
+            if !(1..=64).contains(&k) {
+                bail!("--layers must be in 1..=64, got {k}");
+            }
+            p.layers = k;
         }
         if self.depth_enhancement {
             p.depth_enhancement = true;
@@ -125,13 +134,14 @@ pub fn render_and_report(
     } else {
         let s = &stats;
         println!(
-            "{}: {}x{}, {:?} mode, l = {}, {} ensemble(s), seed {}, {} threads",
+            "{}: {}x{}, {:?} mode, l = {}, {} ensemble(s), {} layer(s), seed {}, {} threads",
             output.display(),
             s.width,
             s.height,
             s.mode,
             s.subpixel_level,
             s.ensembles,
+            s.layers,
             s.seed,
             s.threads
         );

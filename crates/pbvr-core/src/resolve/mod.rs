@@ -7,6 +7,8 @@
 //! becomes background; ζ = 1 when all depths are equal). Ensembles are averaged
 //! in linear f32 before the 8-bit conversion.
 
+pub mod layers;
+
 use crate::prepare::Lut;
 use crate::splat::{unpack, SplatBuffer, EMPTY};
 use rayon::prelude::*;

@@ -11,7 +11,8 @@ use crate::mesh::Mesh;
 use crate::prepare::{Lut, Plan, Scalars, View};
 use crate::rng::{particle_words, unit};
 use crate::scene::Mode;
-use crate::splat::{pack, Batch, Splat, SplatBuffer};
+use crate::splat::layers::SplatTarget;
+use crate::splat::{pack, Batch, Splat};
 use glam::{DVec3, Vec4};
 use rayon::prelude::*;
 
@@ -116,6 +117,7 @@ impl Sampler<'_> {
     }
 
     #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
     fn run_cell<const KIND: u8>(
         &self,
         cell: u32,
@@ -123,11 +125,11 @@ impl Sampler<'_> {
         g: &CellGeom,
         range: std::ops::Range<u32>,
         batch: &mut Batch,
-        buffer: &SplatBuffer,
+        buffer: &impl SplatTarget,
         st: &mut SampleStats,
     ) {
-        let (wl, hl) = (buffer.width as f32, buffer.height as f32);
-        let width = buffer.width;
+        let (width, height) = buffer.dims();
+        let (wl, hl) = (width as f32, height as f32);
         let z_near = self.view.z_near as f32;
         let (cx, cy, c) = match self.view.perspective {
             Some(p) => (p.cx as f32, p.cy as f32, p.c as f32),
@@ -168,7 +170,7 @@ impl Sampler<'_> {
 
     /// Generates every candidate of `plan` for `ensemble` (prefix sum `offsets`) and splats the
     /// accepted ones into `buffer`, in parallel over chunks of [`CHUNK`] candidates.
-    pub fn sample_splat(&self, plan: &Plan, offsets: &[u64], ensemble: u32, buffer: &SplatBuffer) -> SampleStats {
+    pub fn sample_splat(&self, plan: &Plan, offsets: &[u64], ensemble: u32, buffer: &impl SplatTarget) -> SampleStats {
         let total = offsets.last().copied().unwrap_or(0);
         let kind = match (plan.mode, self.view.perspective) {
             (Mode::Paper, _) => PAPER,

@@ -5,7 +5,10 @@
 //! scalar bits. The scalar (not a colour) is stored so a colour-only change of
 //! the transfer function needs no new particles.
 
+pub mod layers;
+
 use crate::error::{Error, Result};
+use layers::SplatTarget;
 use rayon::prelude::*;
 use std::sync::atomic::{AtomicU64, Ordering};
 
@@ -105,7 +108,7 @@ impl Batch {
 
     /// Adds a splat, flushing into `buffer` when full.
     #[inline(always)]
-    pub fn push(&mut self, s: Splat, buffer: &SplatBuffer) {
+    pub fn push(&mut self, s: Splat, buffer: &impl SplatTarget) {
         self.items[self.len] = s;
         self.len += 1;
         if self.len == Batch::SIZE {
@@ -114,8 +117,8 @@ impl Batch {
     }
 
     /// Splats what is held.
-    pub fn flush(&mut self, buffer: &SplatBuffer) {
-        splat(&self.items[..self.len], buffer);
+    pub fn flush(&mut self, buffer: &impl SplatTarget) {
+        buffer.splat(&self.items[..self.len]);
         self.len = 0;
     }
 }
