@@ -119,7 +119,6 @@ impl Sampler<'_> {
     }
 
     #[inline(always)]
-    #[allow(clippy::too_many_arguments)]
     fn run_cell<const KIND: u8>(
         &self,
         ensemble: u32,
