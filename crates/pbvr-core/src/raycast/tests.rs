@@ -237,3 +237,43 @@ fn camera_inside_uses_the_near_cut() {
     let want = slab_color(1.0);
     assert!(close(pic.at(4, 4), want, 0.01), "{:?} vs {want:?}", pic.at(4, 4));
 }
+
+/// A scalar linear across many tetrahedra (s = x + 2y + 3z on a tetrahedralized
+/// block) under constant opacity and a colour ramp: closed form per ray. A
+/// per-cell constant integrator (VTK's homogeneous one, which holds each cell at
+/// its entry scalar) misses this by ~5 levels; see docs/raycast.md.
+#[test]
+fn colour_ramp_across_many_cells_is_closed_form() {
+    let m = Block { dims: [7, 6, 5], lo: [-1.0; 3], hi: [1.0; 3] }.build(&["linear"]).unwrap();
+    let vals: Vec<f64> = m.points.iter().map(|p| p[0] as f64 + 2.0 * p[1] as f64 + 3.0 * p[2] as f64).collect();
+    let mesh = Mesh::new(m.points, m.tets, vec![Field::from_f64("f", Location::Point, 1, &vals)]).unwrap();
+    let (c0, c1) = ([0.0, 0.2, 1.0], [1.0, 0.8, 0.0]);
+    let tf = r#"{"range": [-6, 6], "rgb_points": [-6, 0.0, 0.2, 1.0, 6, 1.0, 0.8, 0.0],
+        "opacity_points": [-6, 0.3, 6, 0.3], "unit_distance": 1.0}"#;
+    let cam = r#"{"position": [0, 0, 10], "focal_point": [0, 0, 0], "view_up": [0, 1, 0], "parallel_scale": 1.3}"#;
+    let (w, h) = (24, 16);
+    let sc = scene(cam, w, h, BG, tf);
+    let (pic, _) = render(&mesh, &sc).unwrap();
+    let tau = -(0.7f64).ln();
+    let len = 2.0;
+    let mut checked = 0;
+    for j in 0..h {
+        for i in 0..w {
+            let (o, _) = sc.camera.ray(i as f64 + 0.5, j as f64 + 0.5);
+            if o.x.abs() > 0.95 || o.y.abs() > 0.95 {
+                continue;
+            }
+            // front (z = 1) to back (z = -1): colour linear in depth t
+            let col = |s: f64| [0, 1, 2].map(|k| c0[k] + (c1[k] - c0[k]) * (s + 6.0) / 12.0);
+            let (cf, cb) = (col(o.x + 2.0 * o.y + 3.0), col(o.x + 2.0 * o.y - 3.0));
+            let t = (-tau * len).exp();
+            let want = [0, 1, 2].map(|k| {
+                let g = (cb[k] - cf[k]) / len;
+                cf[k] * (1.0 - t) + g * (1.0 - t * (1.0 + tau * len)) / tau + t * BG[k]
+            });
+            assert!(close(pic.at(i, j), want, 2e-5), "({i},{j}) {:?} vs {want:?}", pic.at(i, j));
+            checked += 1;
+        }
+    }
+    assert!(checked > 50, "{checked}");
+}
