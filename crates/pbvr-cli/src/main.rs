@@ -5,6 +5,44 @@ use clap::{Parser, Subcommand};
 
 mod cmd;
 
+/// Counts heap allocations of the whole process (read by `pbvr bench` per stage).
+pub mod alloc_count {
+    use std::alloc::{GlobalAlloc, Layout, System};
+    use std::sync::atomic::{AtomicU64, Ordering};
+
+    static ALLOCATIONS: AtomicU64 = AtomicU64::new(0);
+
+    /// The system allocator, counting calls to `alloc` and `realloc`.
+    pub struct Counting;
+
+    // SAFETY: forwards every call to `System` unchanged.
+    unsafe impl GlobalAlloc for Counting {
+        unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+            ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+            System.alloc(layout)
+        }
+        unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+            System.dealloc(ptr, layout)
+        }
+        unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
+            ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+            System.alloc_zeroed(layout)
+        }
+        unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+            ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+            System.realloc(ptr, layout, new_size)
+        }
+    }
+
+    #[global_allocator]
+    static GLOBAL: Counting = Counting;
+
+    /// Allocations so far.
+    pub fn allocations() -> u64 {
+        ALLOCATIONS.load(Ordering::Relaxed)
+    }
+}
+
 /// Particle-based volume rendering of tetrahedral meshes.
 #[derive(Parser)]
 #[command(name = "pbvr", version, about)]
@@ -23,6 +61,8 @@ enum Command {
     Render(cmd::render::Args),
     /// Render a built-in generated dataset (no files needed) to a PNG.
     Demo(cmd::demo::Args),
+    /// Time N frames of a scene per stage, with the splat roofline.
+    Bench(cmd::bench::Args),
 }
 
 fn main() {
@@ -32,6 +72,7 @@ fn main() {
         Command::Info(a) => cmd::info::run(a),
         Command::Render(a) => cmd::render::run(a),
         Command::Demo(a) => cmd::demo::run(a),
+        Command::Bench(a) => cmd::bench::run(a),
     };
     if let Err(e) = result {
         eprintln!("pbvr: error: {e:#}");

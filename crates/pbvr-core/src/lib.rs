@@ -4,6 +4,7 @@
 
 #![allow(clippy::neg_cmp_op_on_partial_ord)] // `!(x > 0.0)` deliberately rejects NaN too
 #![allow(clippy::needless_range_loop)] // xyz loops index several arrays at once
+pub mod bench;
 pub mod error;
 pub mod gen;
 pub mod io;

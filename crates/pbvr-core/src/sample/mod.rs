@@ -12,6 +12,27 @@ use crate::prepare::{Lut, Plan, Scalars, View};
 use crate::rng::{particle_words, unit};
 use crate::scene::Mode;
 use crate::splat::{pack, Batch, Splat, SplatBuffer};
+
+/// Where generated particles go: the splat batch, or (benchmarks) a checksum or a recorder.
+pub trait Sink {
+    /// Takes one accepted on-screen particle.
+    fn put(&mut self, s: Splat);
+}
+
+/// A batch bound to its buffer.
+pub struct BatchSink<'b> {
+    /// The pending splats.
+    pub batch: Batch,
+    /// Where they go.
+    pub buffer: &'b SplatBuffer,
+}
+
+impl Sink for BatchSink<'_> {
+    #[inline(always)]
+    fn put(&mut self, s: Splat) {
+        self.batch.push(s, self.buffer);
+    }
+}
 use glam::{DVec3, Vec4};
 use rayon::prelude::*;
 
@@ -116,18 +137,17 @@ impl Sampler<'_> {
     }
 
     #[inline(always)]
-    fn run_cell<const KIND: u8>(
+    fn run_cell<const KIND: u8, S: Sink>(
         &self,
         cell: u32,
         ensemble: u32,
         g: &CellGeom,
         range: std::ops::Range<u32>,
-        batch: &mut Batch,
-        buffer: &SplatBuffer,
+        sink: &mut S,
         st: &mut SampleStats,
     ) {
-        let (wl, hl) = (buffer.width as f32, buffer.height as f32);
-        let width = buffer.width;
+        let (wl, hl) = (self.view.width as f32, self.view.height as f32);
+        let width = self.view.width;
         let z_near = self.view.z_near as f32;
         let (cx, cy, c) = match self.view.perspective {
             Some(p) => (p.cx as f32, p.cy as f32, p.c as f32),
@@ -161,7 +181,7 @@ impl Sampler<'_> {
             if x >= 0.0 && x < wl && y >= 0.0 && y < hl {
                 st.drawn += 1;
                 let index = (y as u32) * width + x as u32;
-                batch.push(Splat { index, key: pack(z, s) }, buffer);
+                sink.put(Splat { index, key: pack(z, s) });
             }
         }
     }
@@ -169,6 +189,21 @@ impl Sampler<'_> {
     /// Generates every candidate of `plan` for `ensemble` (prefix sum `offsets`) and splats the
     /// accepted ones into `buffer`, in parallel over chunks of [`CHUNK`] candidates.
     pub fn sample_splat(&self, plan: &Plan, offsets: &[u64], ensemble: u32, buffer: &SplatBuffer) -> SampleStats {
+        self.sample_into(plan, offsets, ensemble, &|| BatchSink { batch: Batch::default(), buffer }, &|mut s| {
+            s.batch.flush(s.buffer)
+        })
+    }
+
+    /// As [`Sampler::sample_splat`] with the accepted on-screen particles of each chunk going to a
+    /// fresh sink from `make`, handed to `done` at the end of the chunk.
+    pub fn sample_into<S: Sink>(
+        &self,
+        plan: &Plan,
+        offsets: &[u64],
+        ensemble: u32,
+        make: &(impl Fn() -> S + Sync),
+        done: &(impl Fn(S) + Sync),
+    ) -> SampleStats {
         let total = offsets.last().copied().unwrap_or(0);
         let kind = match (plan.mode, self.view.perspective) {
             (Mode::Paper, _) => PAPER,
@@ -182,7 +217,7 @@ impl Sampler<'_> {
                 let start = k as u64 * CHUNK;
                 let end = (start + CHUNK).min(total);
                 let mut i = offsets.partition_point(|&o| o <= start) - 1;
-                let mut batch = Batch::default();
+                let mut sink = make();
                 let mut st = SampleStats::default();
                 let mut at = start;
                 while at < end {
@@ -192,15 +227,15 @@ impl Sampler<'_> {
                         let g = self.geom(cell, plan.accept[i]);
                         let range = (at - offsets[i]) as u32..(cell_end - offsets[i]) as u32;
                         match kind {
-                            PAPER => self.run_cell::<PAPER>(cell, ensemble, &g, range, &mut batch, buffer, &mut st),
-                            ORTHO => self.run_cell::<ORTHO>(cell, ensemble, &g, range, &mut batch, buffer, &mut st),
-                            _ => self.run_cell::<PERSP>(cell, ensemble, &g, range, &mut batch, buffer, &mut st),
+                            PAPER => self.run_cell::<PAPER, S>(cell, ensemble, &g, range, &mut sink, &mut st),
+                            ORTHO => self.run_cell::<ORTHO, S>(cell, ensemble, &g, range, &mut sink, &mut st),
+                            _ => self.run_cell::<PERSP, S>(cell, ensemble, &g, range, &mut sink, &mut st),
                         }
                         at = cell_end;
                     }
                     i += 1;
                 }
-                batch.flush(buffer);
+                done(sink);
                 st
             })
             .reduce(SampleStats::default, |a, b| a + b)

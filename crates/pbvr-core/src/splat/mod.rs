@@ -9,6 +9,8 @@ use crate::error::{Error, Result};
 use rayon::prelude::*;
 use std::sync::atomic::{AtomicU64, Ordering};
 
+pub mod binned;
+
 /// An empty subpixel.
 pub const EMPTY: u64 = u64::MAX;
 
@@ -43,6 +45,9 @@ pub struct SplatBuffer {
     /// Subpixels down.
     pub height: u32,
     data: Vec<AtomicU64>,
+    /// One lock per 2^[`binned::LOCK_SHIFT`] subpixels, held by a binned flush while it
+    /// applies a tile with plain (unlocked) loads and stores.
+    locks: Vec<std::sync::atomic::AtomicBool>,
 }
 
 impl SplatBuffer {
@@ -56,7 +61,9 @@ impl SplatBuffer {
                 MAX_BUFFER_BYTES >> 30
             )));
         }
-        Ok(SplatBuffer { width, height, data: (0..n).map(|_| AtomicU64::new(EMPTY)).collect() })
+        let data = binned::huge_page_vec(n as usize, || AtomicU64::new(EMPTY));
+        let locks = (0..(n >> binned::LOCK_SHIFT) + 1).map(|_| Default::default()).collect();
+        Ok(SplatBuffer { width, height, data, locks })
     }
 
     /// Empties every subpixel.

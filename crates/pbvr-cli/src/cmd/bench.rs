@@ -1,0 +1,268 @@
+//! `pbvr bench SCENE.json`: renders N frames (after W warm-up frames), turning
+//! the camera a few degrees about its view-up axis between frames, and reports
+//! per-stage median/min/max times, particle rates, peak memory, allocations per
+//! stage (counted by the binary's allocator), the splat roofline and the splat
+//! kernels on random particles; one JSON object with `--json`.
+
+use anyhow::{bail, Result};
+use pbvr_core::bench::{self, FrameLoop, FrameRecord, SplatKind};
+use pbvr_core::render::Renderer;
+use pbvr_core::Scene;
+use serde_json::{json, Value};
+use std::path::PathBuf;
+use std::time::Instant;
+
+/// Arguments of `pbvr bench`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// Scene file (../shared/SCENE.md).
+    scene: PathBuf,
+    /// Backend: cpu (gpu is not built yet).
+    #[arg(long, default_value = "cpu", value_parser = ["cpu", "gpu"])]
+    backend: String,
+    /// Timed frames.
+    #[arg(long, default_value_t = 10)]
+    frames: usize,
+    /// Untimed frames first (buffers are allocated by the first).
+    #[arg(long, default_value_t = 2)]
+    warmup: usize,
+    /// Degrees the camera turns about its view-up axis between frames.
+    #[arg(long, default_value_t = 3.0)]
+    degrees: f64,
+    /// Splat of the pipeline: atomic (straight atomic min, measured faster here) or binned (sorted by tile first).
+    #[arg(long, default_value = "atomic", value_parser = ["atomic", "binned"])]
+    splat: String,
+    /// Skip the roofline and the splat kernels (faster; their JSON fields are null).
+    #[arg(long)]
+    no_roofline: bool,
+    #[command(flatten)]
+    overrides: crate::cmd::render::Overrides,
+    /// Print one JSON object on stdout instead of the summary.
+    #[arg(long)]
+    json: bool,
+}
+
+/// Peak resident set (VmHWM) in bytes, if the kernel tells.
+pub fn peak_rss_bytes() -> Option<u64> {
+    let s = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = s.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb * 1024)
+}
+
+fn stat(v: &[f64]) -> Value {
+    let [median, min, max] = bench::summary(v);
+    json!({"median": median, "min": min, "max": max})
+}
+
+/// Runs `pbvr bench`.
+pub fn run(a: Args) -> Result<()> {
+    if a.backend == "gpu" {
+        bail!("--backend gpu: there is no GPU backend yet (only the CPU pipeline exists); use --backend cpu");
+    }
+    if a.frames == 0 || a.frames > 100_000 || a.warmup > 100_000 {
+        bail!("--frames must be in 1..=100000 and --warmup at most 100000");
+    }
+    if !a.degrees.is_finite() {
+        bail!("--degrees must be finite");
+    }
+    let mut scene = Scene::load(&a.scene)?;
+    a.overrides.apply(&mut scene)?;
+    let kind = if a.splat == "atomic" { SplatKind::Atomic } else { SplatKind::Binned };
+    let t = Instant::now();
+    let loaded = crate::cmd::info::load_with_bar(&scene.mesh)?;
+    let load_ms = t.elapsed().as_secs_f64() * 1e3;
+    let mesh = &loaded.mesh;
+    let threads = a.overrides.threads;
+    let pool = match threads {
+        Some(t) if t == 0 || t > 4096 => bail!("--threads must be in 1..=4096, got {t}"),
+        Some(t) => rayon::ThreadPoolBuilder::new().num_threads(t).build()?,
+        None => rayon::ThreadPoolBuilder::new().build()?,
+    };
+    pool.install(|| measure(&a, &scene, mesh, kind, load_ms))
+}
+
+fn measure(a: &Args, scene: &Scene, mesh: &pbvr_core::Mesh, kind: SplatKind, load_ms: f64) -> Result<()> {
+    let field = mesh.field(&scene.field)?;
+    let mut fl = FrameLoop::new(kind);
+    let mut records: Vec<FrameRecord> = Vec::with_capacity(a.frames);
+    let counter = || crate::alloc_count::allocations();
+    let mut frame_scene = scene.clone();
+    for f in 0..a.warmup + a.frames {
+        frame_scene.camera = bench::rotate(&scene.camera, a.degrees * f as f64)?;
+        let rec = fl.frame(mesh, &frame_scene, &field, &counter)?;
+        if f >= a.warmup {
+            records.push(rec);
+        }
+    }
+    let peak_frames = peak_rss_bytes();
+    let col = |g: fn(&FrameRecord) -> f64| records.iter().map(g).collect::<Vec<f64>>();
+    let frame = col(|r| r.times.frame);
+    let [frame_med, ..] = bench::summary(&frame);
+    let n = records.len() as f64;
+    let candidates = records.iter().map(|r| r.stats.candidates as f64).sum::<f64>() / n;
+    let accepted = records.iter().map(|r| r.stats.accepted as f64).sum::<f64>() / n;
+    let drawn = records.iter().map(|r| r.stats.drawn as f64).sum::<f64>() / n;
+    let gen = col(|r| r.times.generate_splat);
+    let [gen_med, ..] = bench::summary(&gen);
+    let per_s = |x: f64, ms: f64| x / (ms * 1e-3).max(1e-12);
+    let candidates_per_s = per_s(candidates, frame_med);
+    // Allocations after the first timed frame (the first frame made the buffers).
+    let allocs = |g: fn(&FrameRecord) -> u64| records.iter().skip(1).map(g).max().unwrap_or(0);
+    let allocations = json!({
+        "prepare": allocs(|r| r.allocs.prepare),
+        "count_prefix": allocs(|r| r.allocs.count),
+        "generate_splat": allocs(|r| r.allocs.generate_splat),
+        "resolve": allocs(|r| r.allocs.resolve),
+    });
+
+    // Roofline and kernels: the first timed frame's camera, outside the frame timing.
+    let (roof, kernels) = if a.no_roofline {
+        (Value::Null, Value::Null)
+    } else {
+        frame_scene.camera = bench::rotate(&scene.camera, a.degrees * a.warmup as f64)?;
+        let r = Renderer::new(mesh, &frame_scene, &field)?;
+        let buffer = r.buffer()?;
+        let roof = bench::roofline(&r, &buffer, kind, candidates.round().max(1.0) as u64);
+        drop(buffer);
+        let (w, h) = (r.view.width, r.view.height);
+        drop(r);
+        let k = bench::splat_kernels(w, h, 12_000_000)?;
+        let fraction = candidates_per_s / roof.splat_only_per_s.max(1e-9);
+        let fraction_gen = per_s(candidates, gen_med) / roof.splat_only_per_s.max(1e-9);
+        (
+            json!({
+                "splat_only_per_s": roof.splat_only_per_s,
+                "generate_only_per_s": roof.generate_only_per_s,
+                "fraction": fraction,
+                "fraction_generate_splat": fraction_gen,
+                "splat_only_particles": roof.splat_only_particles,
+                "precomputed_particles": roof.precomputed,
+                "checksum": roof.checksum,
+            }),
+            serde_json::to_value(k)?,
+        )
+    };
+    let peak_total = peak_rss_bytes();
+    let cam = &scene.camera;
+    let p = &scene.pbvr;
+    let settings = json!({
+        "scene": a.scene.display().to_string(),
+        "mode": p.effective_mode(),
+        "cells": mesh.tets.len(),
+        "cells_sampled": records.first().map(|r| r.cells_sampled),
+        "particles": if p.effective_mode() == pbvr_core::scene::Mode::Paper { p.particles } else { None },
+        "candidates_per_frame": candidates,
+        "subpixel_level": p.subpixel_level,
+        "image": [cam.width, cam.height],
+        "ensembles": p.ensembles,
+        "seed": p.seed,
+        "threads": rayon::current_num_threads(),
+        "backend": "cpu",
+        "adapter": "none (CPU backend)",
+        "splat": kind,
+        "frames": a.frames,
+        "warmup": a.warmup,
+        "degrees_per_frame": a.degrees,
+        "load_ms": load_ms,
+    });
+    let v = json!({
+        "frame_ms": stat(&frame),
+        "stages_ms": {
+            "prepare": stat(&col(|r| r.times.prepare)),
+            "count_prefix": stat(&col(|r| r.times.count)),
+            "generate_splat": stat(&gen),
+            "resolve": stat(&col(|r| r.times.resolve)),
+            "readback": {"median": 0.0, "min": 0.0, "max": 0.0},
+        },
+        "readback_note": "CPU backend: the buffer is already in host memory, readback is 0 (n.a.)",
+        "candidates_per_s": candidates_per_s,
+        "accepted_per_s": per_s(accepted, frame_med),
+        "drawn_per_s": per_s(drawn, frame_med),
+        "particles_per_frame": {"candidates": candidates, "accepted": accepted, "drawn": drawn},
+        "roofline": roof,
+        "splat_kernels": kernels,
+        "allocations_per_frame_after_first": allocations,
+        "peak_rss_bytes": peak_frames,
+        "peak_rss_bytes_with_roofline": peak_total,
+        "settings": settings,
+    });
+    if a.json {
+        println!("{v}");
+        return Ok(());
+    }
+    print_summary(&v);
+    Ok(())
+}
+
+fn f(v: &Value) -> f64 {
+    v.as_f64().unwrap_or(f64::NAN)
+}
+
+fn print_summary(v: &Value) {
+    let s = &v["settings"];
+    println!(
+        "{}: {} cells, {} mode, particles {}, l = {}, {}x{}, {} ensemble(s), {} threads, backend cpu ({}), splat {}",
+        s["scene"].as_str().unwrap_or(""),
+        s["cells"],
+        s["mode"].as_str().unwrap_or(""),
+        s["particles"],
+        s["subpixel_level"],
+        s["image"][0],
+        s["image"][1],
+        s["ensembles"],
+        s["threads"],
+        s["adapter"].as_str().unwrap_or(""),
+        s["splat"].as_str().unwrap_or(""),
+    );
+    println!("{} frames after {} warm-up, camera turned {}°/frame", s["frames"], s["warmup"], s["degrees_per_frame"]);
+    println!("stage            median      min      max  (ms)");
+    for k in ["prepare", "count_prefix", "generate_splat", "resolve", "readback"] {
+        let st = &v["stages_ms"][k];
+        println!("  {k:<14} {:>8.2} {:>8.2} {:>8.2}", f(&st["median"]), f(&st["min"]), f(&st["max"]));
+    }
+    let fr = &v["frame_ms"];
+    println!("  {:<14} {:>8.2} {:>8.2} {:>8.2}", "frame", f(&fr["median"]), f(&fr["min"]), f(&fr["max"]));
+    println!("  (readback: n.a. on the CPU backend, reported as 0)");
+    let pf = &v["particles_per_frame"];
+    println!(
+        "particles/frame: {:.0} candidates, {:.0} accepted, {:.0} drawn; {:.1} M candidates/s, {:.2} M drawn/s",
+        f(&pf["candidates"]),
+        f(&pf["accepted"]),
+        f(&pf["drawn"]),
+        f(&v["candidates_per_s"]) / 1e6,
+        f(&v["drawn_per_s"]) / 1e6
+    );
+    let r = &v["roofline"];
+    if !r.is_null() {
+        println!(
+            "roofline: splat-only {:.1} M/s, generate-only {:.1} M/s; pipeline fraction {:.3} (generate+splat stage: {:.3})",
+            f(&r["splat_only_per_s"]) / 1e6,
+            f(&r["generate_only_per_s"]) / 1e6,
+            f(&r["fraction"]),
+            f(&r["fraction_generate_splat"])
+        );
+        let k = &v["splat_kernels"];
+        println!(
+            "splat kernels, {:.0} random particles into {}x{} subpixels: naive 1 thread {:.1} M/s, atomic {:.1} M/s, binned {:.1} M/s ({:.2}x naive, identical: {})",
+            f(&k["particles"]),
+            k["buffer"][0],
+            k["buffer"][1],
+            f(&k["naive_1thread_per_s"]) / 1e6,
+            f(&k["atomic_per_s"]) / 1e6,
+            f(&k["binned_per_s"]) / 1e6,
+            f(&k["binned_vs_naive"]),
+            k["identical"]
+        );
+    }
+    let al = &v["allocations_per_frame_after_first"];
+    println!(
+        "allocations per frame after the first: prepare {}, count/prefix {}, generate+splat {}, resolve {}",
+        al["prepare"], al["count_prefix"], al["generate_splat"], al["resolve"]
+    );
+    println!(
+        "peak RSS: {:.1} MB (frames), {:.1} MB (with roofline)",
+        f(&v["peak_rss_bytes"]) / 1e6,
+        f(&v["peak_rss_bytes_with_roofline"]) / 1e6
+    );
+}

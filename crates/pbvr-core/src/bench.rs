@@ -1,0 +1,432 @@
+//! Benchmark measurement (behind `pbvr bench` and the criterion benches):
+//! the frame loop timed per stage with buffers reused across frames and the
+//! camera turned about its view-up axis between frames, the splat roofline
+//! (precomputed particles splatted, generation without splatting) and the
+//! splat kernels on random particles (naive one-thread scatter, atomic,
+//! binned). Figures only: nothing here changes an image.
+
+use crate::error::{Error, Result};
+use crate::mesh::{Field, Mesh};
+use crate::render::Renderer;
+use crate::rng::pcg4d;
+use crate::sample::{SampleStats, Sampler, Sink};
+use crate::scene::camera::Camera;
+use crate::scene::Scene;
+use crate::splat::binned::{splat_naive, Binner, BIN_CAPACITY};
+use crate::splat::{pack, splat, Splat, SplatBuffer, EMPTY};
+use rayon::prelude::*;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Mutex;
+use std::time::Instant;
+
+/// Which splat the pipeline uses.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum SplatKind {
+    /// Batches of 512 straight into the buffer with atomic min.
+    Atomic,
+    /// Each chunk's splats sorted by tile first ([`Binner`]).
+    Binned,
+}
+
+/// Particles kept for the splat-only roofline (reused repeatedly: bounds its memory, 16 MiB).
+pub const ROOFLINE_CHUNK: usize = 1 << 20;
+
+/// Milliseconds of one frame, per stage.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct FrameTimes {
+    /// View, per-cell plan and tables (per frame: the camera moves).
+    pub prepare: f64,
+    /// Stochastic rounding of the counts and their prefix sum.
+    pub count: f64,
+    /// Buffer clear, particle generation and splatting.
+    pub generate_splat: f64,
+    /// Subpixels to pixels.
+    pub resolve: f64,
+    /// Whole frame.
+    pub frame: f64,
+}
+
+/// Heap allocations of one frame, per stage (counted by the caller's allocator hook).
+#[derive(Clone, Copy, Debug, Default, serde::Serialize)]
+pub struct FrameAllocs {
+    /// In prepare.
+    pub prepare: u64,
+    /// In count/prefix.
+    pub count: u64,
+    /// In generate+splat.
+    pub generate_splat: u64,
+    /// In resolve.
+    pub resolve: u64,
+}
+
+/// One timed frame.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct FrameRecord {
+    /// Stage times.
+    pub times: FrameTimes,
+    /// Allocations.
+    pub allocs: FrameAllocs,
+    /// Particle counts (all ensembles).
+    pub stats: SampleStats,
+    /// Cells sampled.
+    pub cells_sampled: u64,
+}
+
+/// `camera` turned by `degrees` about its view-up axis through the focal point.
+pub fn rotate(camera: &Camera, degrees: f64) -> Result<Camera> {
+    let axis = camera.view_up.normalize();
+    let v = camera.position - camera.focal_point;
+    let (s, c) = degrees.to_radians().sin_cos();
+    let r = v * c + axis.cross(v) * s + axis * axis.dot(v) * (1.0 - c);
+    Camera::new(
+        camera.focal_point + r,
+        camera.focal_point,
+        camera.view_up,
+        camera.projection,
+        camera.width,
+        camera.height,
+    )
+}
+
+/// Reusable state of the frame loop: the buffer, the accumulated picture and the binners.
+pub struct FrameLoop {
+    buffer: Option<SplatBuffer>,
+    pixels: Vec<[f32; 3]>,
+    binners: Mutex<Vec<Binner>>,
+    /// Splat used.
+    pub kind: SplatKind,
+}
+
+/// A binner taken from a pool for one chunk and given back after.
+struct PooledBinner<'a> {
+    binner: Option<Binner>,
+    buffer: &'a SplatBuffer,
+}
+
+impl Sink for PooledBinner<'_> {
+    #[inline(always)]
+    fn put(&mut self, s: Splat) {
+        if let Some(b) = self.binner.as_mut() {
+            b.push(s, self.buffer);
+        }
+    }
+}
+
+impl FrameLoop {
+    /// An empty loop (buffers are made by the first frame).
+    pub fn new(kind: SplatKind) -> FrameLoop {
+        FrameLoop { buffer: None, pixels: Vec::new(), binners: Mutex::new(Vec::new()), kind }
+    }
+
+    /// The subpixel buffer of the last frame.
+    pub fn buffer(&self) -> Option<&SplatBuffer> {
+        self.buffer.as_ref()
+    }
+
+    fn take_binner(&self, subpixels: u64) -> Binner {
+        let mut pool = self.binners.lock().unwrap_or_else(|e| e.into_inner());
+        match pool.pop() {
+            Some(b) if b.fits(subpixels) => b,
+            _ => Binner::new(subpixels, BIN_CAPACITY),
+        }
+    }
+
+    fn give_binner(&self, b: Binner) {
+        self.binners.lock().unwrap_or_else(|e| e.into_inner()).push(b);
+    }
+
+    /// Samples and splats one ensemble of `r` into the loop's buffer with the chosen splat.
+    pub fn splat(&self, r: &Renderer, offsets: &[u64], ensemble: u32) -> SampleStats {
+        let buffer = match &self.buffer {
+            Some(b) => b,
+            None => return SampleStats::default(),
+        };
+        let sampler = Sampler { mesh: r.mesh, scalars: r.scalars, view: &r.view, weight: &r.weight, seed: r.seed };
+        let subpixels = buffer.width as u64 * buffer.height as u64;
+        match self.kind {
+            SplatKind::Atomic => sampler.sample_splat(&r.plan, offsets, ensemble, buffer),
+            SplatKind::Binned => sampler.sample_into(
+                &r.plan,
+                offsets,
+                ensemble,
+                &|| PooledBinner { binner: Some(self.take_binner(subpixels)), buffer },
+                &|mut s: PooledBinner| {
+                    if let Some(mut b) = s.binner.take() {
+                        b.flush(s.buffer);
+                        self.give_binner(b);
+                    }
+                },
+            ),
+        }
+    }
+
+    /// Renders one frame of `scene` (camera already placed), timing each stage; `allocs` reads
+    /// the caller's allocation counter (or returns 0).
+    pub fn frame(
+        &mut self,
+        mesh: &Mesh,
+        scene: &Scene,
+        field: &Field,
+        allocs: &dyn Fn() -> u64,
+    ) -> Result<FrameRecord> {
+        let t0 = Instant::now();
+        let a0 = allocs();
+        let r = Renderer::new(mesh, scene, field)?;
+        let (w, h) = (r.view.width, r.view.height);
+        let fresh = !matches!(&self.buffer, Some(b) if b.width == w && b.height == h);
+        if fresh {
+            self.buffer = None;
+            self.buffer = Some(SplatBuffer::new(w, h)?);
+        }
+        let npix = scene.camera.width as usize * scene.camera.height as usize;
+        if self.pixels.len() != npix {
+            self.pixels = vec![[0.0; 3]; npix];
+        }
+        self.pixels.fill([0.0; 3]);
+        let mut rec = FrameRecord { cells_sampled: r.plan.stats.cells_sampled, ..Default::default() };
+        rec.times.prepare = ms(t0);
+        rec.allocs.prepare = allocs() - a0;
+        let ens = scene.pbvr.ensembles.max(1);
+        for e in 0..ens {
+            let (t, a) = (Instant::now(), allocs());
+            let offsets = r.plan.offsets(r.seed, e);
+            rec.times.count += ms(t);
+            rec.allocs.count += allocs() - a;
+            let (t, a) = (Instant::now(), allocs());
+            let buffer = self.buffer.as_ref().ok_or_else(|| Error::Refused("no buffer".into()))?;
+            if !(fresh && e == 0) {
+                buffer.clear();
+            }
+            rec.stats = rec.stats + self.splat(&r, &offsets, e);
+            rec.times.generate_splat += ms(t);
+            rec.allocs.generate_splat += allocs() - a;
+            let (t, a) = (Instant::now(), allocs());
+            let buffer = self.buffer.as_ref().ok_or_else(|| Error::Refused("no buffer".into()))?;
+            crate::resolve::resolve_into(
+                buffer,
+                r.view.level,
+                &r.colors,
+                r.background,
+                r.depth_enhancement,
+                1.0 / ens as f32,
+                &mut self.pixels,
+            );
+            rec.times.resolve += ms(t);
+            rec.allocs.resolve += allocs() - a;
+        }
+        rec.times.frame = ms(t0);
+        Ok(rec)
+    }
+}
+
+fn ms(t: Instant) -> f64 {
+    t.elapsed().as_secs_f64() * 1e3
+}
+
+/// Records up to [`ROOFLINE_CHUNK`] accepted on-screen particles of chunks of candidates.
+struct Recorder<'a> {
+    out: &'a Mutex<Vec<Splat>>,
+    scratch: Vec<Splat>,
+}
+
+impl Sink for Recorder<'_> {
+    fn put(&mut self, s: Splat) {
+        if self.scratch.len() < BIN_CAPACITY {
+            self.scratch.push(s);
+        }
+    }
+}
+
+/// A checksum of every generated particle, so generation cannot be optimised away.
+struct Checksum(u64);
+
+impl Sink for Checksum {
+    #[inline(always)]
+    fn put(&mut self, s: Splat) {
+        self.0 = (self.0 ^ s.key).wrapping_mul(0x100_0000_01b3).wrapping_add(s.index as u64);
+    }
+}
+
+/// The splat roofline of one frame.
+#[derive(Clone, Copy, Debug, serde::Serialize)]
+pub struct Roofline {
+    /// Particles splatted per second from a precomputed array (the frame's own particles).
+    pub splat_only_per_s: f64,
+    /// Candidates generated per second without splatting (hash, fold, interpolate, project, reject).
+    pub generate_only_per_s: f64,
+    /// Particles splatted in the splat-only pass.
+    pub splat_only_particles: u64,
+    /// Distinct precomputed particles (reused with shifted indices).
+    pub precomputed: u64,
+    /// Checksum of the generation pass.
+    pub checksum: u64,
+}
+
+/// Measures the roofline of `r`'s ensemble 0: splatting `count` precomputed particles of its own
+/// into `buffer` with `kind`, and generating its candidates without splatting.
+pub fn roofline(r: &Renderer, buffer: &SplatBuffer, kind: SplatKind, count: u64) -> Roofline {
+    let offsets = r.plan.offsets(r.seed, 0);
+    let sampler = Sampler { mesh: r.mesh, scalars: r.scalars, view: &r.view, weight: &r.weight, seed: r.seed };
+    // The frame's particles, in generation order, generated once outside the timing.
+    let kept = Mutex::new(Vec::with_capacity(ROOFLINE_CHUNK));
+    sampler.sample_into(&r.plan, &offsets, 0, &|| Recorder { out: &kept, scratch: Vec::new() }, &|rec: Recorder| {
+        let mut out = rec.out.lock().unwrap_or_else(|e| e.into_inner());
+        let room = ROOFLINE_CHUNK - out.len().min(ROOFLINE_CHUNK);
+        out.extend_from_slice(&rec.scratch[..rec.scratch.len().min(room)]);
+    });
+    let kept = kept.into_inner().unwrap_or_else(|e| e.into_inner());
+    let t = Instant::now();
+    let splatted = if kept.is_empty() { 0 } else { splat_repeated(&kept, count, buffer, kind) };
+    let splat_s = t.elapsed().as_secs_f64();
+    let sum = AtomicU64::new(0);
+    let t = Instant::now();
+    let st = sampler.sample_into(&r.plan, &offsets, 0, &|| Checksum(0), &|c: Checksum| {
+        sum.fetch_xor(c.0, Ordering::Relaxed);
+    });
+    let gen_s = t.elapsed().as_secs_f64();
+    Roofline {
+        splat_only_per_s: splatted as f64 / splat_s.max(1e-9),
+        generate_only_per_s: st.candidates as f64 / gen_s.max(1e-9),
+        splat_only_particles: splatted,
+        precomputed: kept.len() as u64,
+        checksum: sum.load(Ordering::Relaxed),
+    }
+}
+
+/// Splats `count` particles from `set` (repeated, each repetition shifted by a different number
+/// of subpixels so it lands on fresh subpixels) into `buffer`, in parallel; returns `count`.
+pub fn splat_repeated(set: &[Splat], count: u64, buffer: &SplatBuffer, kind: SplatKind) -> u64 {
+    let n = buffer.width as u64 * buffer.height as u64;
+    let chunk = BIN_CAPACITY;
+    let per_rep = set.len() as u64;
+    let reps = count.div_ceil(per_rep.max(1));
+    let pool: Mutex<Vec<Binner>> = Mutex::new(Vec::new());
+    for rep in 0..reps {
+        let off = ((rep * 7_919 * 1_031) % n) as u32;
+        let take = (count - rep * per_rep).min(per_rep) as usize;
+        set[..take].par_chunks(chunk).for_each(|part| {
+            let mut local = [Splat::default(); 512];
+            let mut binner = match kind {
+                SplatKind::Binned => {
+                    Some(pool.lock().unwrap_or_else(|e| e.into_inner()).pop().unwrap_or_else(|| Binner::new(n, chunk)))
+                }
+                SplatKind::Atomic => None,
+            };
+            for piece in part.chunks(512) {
+                for (d, s) in local.iter_mut().zip(piece) {
+                    let mut i = s.index + off;
+                    if i as u64 >= n {
+                        i -= n as u32;
+                    }
+                    *d = Splat { index: i, key: s.key };
+                }
+                match binner.as_mut() {
+                    Some(b) => {
+                        for s in &local[..piece.len()] {
+                            b.push(*s, buffer);
+                        }
+                    }
+                    None => splat(&local[..piece.len()], buffer),
+                }
+            }
+            if let Some(mut b) = binner {
+                b.flush(buffer);
+                pool.lock().unwrap_or_else(|e| e.into_inner()).push(b);
+            }
+        });
+    }
+    count
+}
+
+/// `n` random particles uniform over a `width` × `height` subpixel buffer (seeded, deterministic).
+pub fn random_splats(n: usize, width: u32, height: u32, seed: u32) -> Vec<Splat> {
+    let sub = width as u64 * height as u64;
+    (0..n as u32)
+        .into_par_iter()
+        .map(|i| {
+            let r = pcg4d([i, seed, 0x5b1a, 7]);
+            let index = ((r[0] as u64 * sub) >> 32) as u32;
+            let depth = 1.0 + (r[1] >> 8) as f32 * (1.0 / 16_777_216.0) * 100.0;
+            Splat { index, key: pack(depth, f32::from_bits(r[2] >> 2)) }
+        })
+        .collect()
+}
+
+/// The splat kernels on the same random particles, in one run.
+#[derive(Clone, Copy, Debug, serde::Serialize)]
+pub struct SplatKernels {
+    /// Particles splatted per kernel.
+    pub particles: u64,
+    /// Subpixels across × down.
+    pub buffer: [u32; 2],
+    /// Naive z-min scatter, one thread, plain `Vec<u64>`.
+    pub naive_1thread_per_s: f64,
+    /// Atomic min in batches, all threads.
+    pub atomic_per_s: f64,
+    /// Binned by tile, then atomic min, all threads.
+    pub binned_per_s: f64,
+    /// Binned over naive.
+    pub binned_vs_naive: f64,
+    /// Whether the binned buffer equals the naive one bit for bit.
+    pub identical: bool,
+}
+
+/// Times the naive, atomic and binned splats of `count` random particles (a set of at most
+/// [`ROOFLINE_CHUNK`] · 4 reused with shifts) into a `width` × `height` subpixel buffer.
+pub fn splat_kernels(width: u32, height: u32, count: u64) -> Result<SplatKernels> {
+    let buffer = SplatBuffer::new(width, height)?;
+    let n = width as u64 * height as u64;
+    let set = random_splats((count as usize).min(4 * ROOFLINE_CHUNK), width, height, 1);
+    let shifted = |rep: u64| ((rep * 7_919 * 1_031) % n) as u32;
+    // Naive: one thread, plain memory.
+    let mut naive = vec![EMPTY; n as usize];
+    let mut tmp = vec![Splat::default(); 512];
+    let t = Instant::now();
+    let reps = count.div_ceil(set.len() as u64);
+    for rep in 0..reps {
+        let off = shifted(rep);
+        let take = (count - rep * set.len() as u64).min(set.len() as u64) as usize;
+        for piece in set[..take].chunks(512) {
+            for (d, s) in tmp.iter_mut().zip(piece) {
+                let mut i = s.index + off;
+                if i as u64 >= n {
+                    i -= n as u32;
+                }
+                *d = Splat { index: i, key: s.key };
+            }
+            splat_naive(&tmp[..piece.len()], &mut naive);
+        }
+    }
+    let naive_s = t.elapsed().as_secs_f64();
+    let t = Instant::now();
+    splat_repeated(&set, count, &buffer, SplatKind::Atomic);
+    let atomic_s = t.elapsed().as_secs_f64();
+    buffer.clear();
+    let t = Instant::now();
+    splat_repeated(&set, count, &buffer, SplatKind::Binned);
+    let binned_s = t.elapsed().as_secs_f64();
+    let identical = buffer.keys().zip(naive.par_iter()).all(|(a, &b)| a == b);
+    let rate = |s: f64| count as f64 / s.max(1e-9);
+    Ok(SplatKernels {
+        particles: count,
+        buffer: [width, height],
+        naive_1thread_per_s: rate(naive_s),
+        atomic_per_s: rate(atomic_s),
+        binned_per_s: rate(binned_s),
+        binned_vs_naive: naive_s / binned_s.max(1e-12),
+        identical,
+    })
+}
+
+/// Median, min and max of `v` (zeros when empty).
+pub fn summary(v: &[f64]) -> [f64; 3] {
+    if v.is_empty() {
+        return [0.0; 3];
+    }
+    let mut s = v.to_vec();
+    s.sort_by(|a, b| a.total_cmp(b));
+    let m = s.len();
+    let med = if m % 2 == 1 { s[m / 2] } else { 0.5 * (s[m / 2 - 1] + s[m / 2]) };
+    [med, s[0], s[m - 1]]
+}
