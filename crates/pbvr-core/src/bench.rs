@@ -194,9 +194,9 @@ impl FrameLoop {
             rec.times.count += ms(t);
             rec.allocs.count += allocs() - a;
             let (t, a) = (Instant::now(), allocs());
-            let buffer = self.buffer.as_ref().ok_or_else(|| Error::Refused("no buffer".into()))?;
+            let buffer = self.buffer.as_mut().ok_or_else(|| Error::Refused("no buffer".into()))?;
             if !(fresh && e == 0) {
-                buffer.clear();
+                buffer.clear_streaming();
             }
             rec.stats = rec.stats + self.splat(&r, &offsets, e);
             rec.times.generate_splat += ms(t);
@@ -372,41 +372,53 @@ pub struct SplatKernels {
     pub identical: bool,
 }
 
+/// Rounds of each kernel in [`splat_kernels`], interleaved (naive, atomic, binned, naive, ...).
+pub const KERNEL_ROUNDS: usize = 3;
+
 /// Times the naive, atomic and binned splats of `count` random particles (a set of at most
-/// [`ROOFLINE_CHUNK`] · 4 reused with shifts) into a `width` × `height` subpixel buffer.
+/// [`ROOFLINE_CHUNK`] · 4 reused with shifts) into a `width` × `height` subpixel buffer:
+/// [`KERNEL_ROUNDS`] interleaved rounds each (so a load change on the machine hits all three),
+/// median rates.
 pub fn splat_kernels(width: u32, height: u32, count: u64) -> Result<SplatKernels> {
     let buffer = SplatBuffer::new(width, height)?;
     let n = width as u64 * height as u64;
     let set = random_splats((count as usize).min(4 * ROOFLINE_CHUNK), width, height, 1);
     let shifted = |rep: u64| ((rep * 7_919 * 1_031) % n) as u32;
-    // Naive: one thread, plain memory.
     let mut naive = vec![EMPTY; n as usize];
     let mut tmp = vec![Splat::default(); 512];
-    let t = Instant::now();
-    let reps = count.div_ceil(set.len() as u64);
-    for rep in 0..reps {
-        let off = shifted(rep);
-        let take = (count - rep * set.len() as u64).min(set.len() as u64) as usize;
-        for piece in set[..take].chunks(512) {
-            for (d, s) in tmp.iter_mut().zip(piece) {
-                let mut i = s.index + off;
-                if i as u64 >= n {
-                    i -= n as u32;
+    let (mut t_naive, mut t_atomic, mut t_binned) = (Vec::new(), Vec::new(), Vec::new());
+    let mut identical = true;
+    for _ in 0..KERNEL_ROUNDS {
+        // Naive: one thread, plain memory (cleared outside the timing).
+        naive.fill(EMPTY);
+        let t = Instant::now();
+        let reps = count.div_ceil(set.len() as u64);
+        for rep in 0..reps {
+            let off = shifted(rep);
+            let take = (count - rep * set.len() as u64).min(set.len() as u64) as usize;
+            for piece in set[..take].chunks(512) {
+                for (d, s) in tmp.iter_mut().zip(piece) {
+                    let mut i = s.index + off;
+                    if i as u64 >= n {
+                        i -= n as u32;
+                    }
+                    *d = Splat { index: i, key: s.key };
                 }
-                *d = Splat { index: i, key: s.key };
+                splat_naive(&tmp[..piece.len()], &mut naive);
             }
-            splat_naive(&tmp[..piece.len()], &mut naive);
         }
+        t_naive.push(t.elapsed().as_secs_f64());
+        buffer.clear();
+        let t = Instant::now();
+        splat_repeated(&set, count, &buffer, SplatKind::Atomic);
+        t_atomic.push(t.elapsed().as_secs_f64());
+        buffer.clear();
+        let t = Instant::now();
+        splat_repeated(&set, count, &buffer, SplatKind::Binned);
+        t_binned.push(t.elapsed().as_secs_f64());
+        identical &= buffer.keys().zip(naive.par_iter()).all(|(a, &b)| a == b);
     }
-    let naive_s = t.elapsed().as_secs_f64();
-    let t = Instant::now();
-    splat_repeated(&set, count, &buffer, SplatKind::Atomic);
-    let atomic_s = t.elapsed().as_secs_f64();
-    buffer.clear();
-    let t = Instant::now();
-    splat_repeated(&set, count, &buffer, SplatKind::Binned);
-    let binned_s = t.elapsed().as_secs_f64();
-    let identical = buffer.keys().zip(naive.par_iter()).all(|(a, &b)| a == b);
+    let (naive_s, atomic_s, binned_s) = (summary(&t_naive)[0], summary(&t_atomic)[0], summary(&t_binned)[0]);
     let rate = |s: f64| count as f64 / s.max(1e-9);
     Ok(SplatKernels {
         particles: count,

@@ -10,8 +10,8 @@
 use super::{Splat, SplatBuffer};
 use std::sync::atomic::Ordering;
 
-/// log2 of the subpixels per lock of a [`SplatBuffer`] (1024 subpixels, 8 KiB).
-pub const LOCK_SHIFT: u32 = 10;
+/// log2 of the subpixels per lock of a [`SplatBuffer`] (4096 subpixels, 32 KiB: one tile).
+pub const LOCK_SHIFT: u32 = 12;
 
 /// A vector of `n` values from `init`, on transparent huge pages where the OS allows
 /// (Linux `madvise(MADV_HUGEPAGE)` before the first touch; elsewhere a plain vector).

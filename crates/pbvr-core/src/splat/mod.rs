@@ -71,6 +71,17 @@ impl SplatBuffer {
         self.data.par_iter().for_each(|a| a.store(EMPTY, Ordering::Relaxed));
     }
 
+    /// Empties every subpixel with non-temporal (streaming) stores where the CPU has them
+    /// (x86-64): the buffer's lines are not read first, about half the memory traffic of
+    /// [`SplatBuffer::clear`]. Needs `&mut self`: nobody may splat meanwhile.
+    pub fn clear_streaming(&mut self) {
+        // SAFETY: `AtomicU64` has the size and alignment of `u64`, and `&mut self` makes the
+        // access exclusive, so viewing the keys as plain `u64`s is sound.
+        let keys: &mut [u64] =
+            unsafe { std::slice::from_raw_parts_mut(self.data.as_mut_ptr() as *mut u64, self.data.len()) };
+        keys.par_chunks_mut(1 << 18).for_each(fill_streaming);
+    }
+
     /// The key of subpixel (x, y).
     #[inline]
     pub fn get(&self, x: u32, y: u32) -> u64 {
@@ -81,6 +92,30 @@ impl SplatBuffer {
     pub fn keys(&self) -> impl IndexedParallelIterator<Item = u64> + '_ {
         self.data.par_iter().map(|a| a.load(Ordering::Relaxed))
     }
+}
+
+/// Fills `keys` with [`EMPTY`] using streaming stores (x86-64) or plain stores.
+fn fill_streaming(keys: &mut [u64]) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::{__m128i, _mm_set1_epi64x, _mm_sfence, _mm_stream_si128};
+        let head = keys.as_ptr().align_offset(16).min(keys.len());
+        let (a, rest) = keys.split_at_mut(head);
+        a.fill(EMPTY);
+        let pairs = rest.len() / 2;
+        // SAFETY: SSE2 is part of x86-64; `rest[..2 * pairs]` is 16-byte aligned and ours.
+        unsafe {
+            let ones = _mm_set1_epi64x(-1);
+            let p = rest.as_mut_ptr() as *mut __m128i;
+            for i in 0..pairs {
+                _mm_stream_si128(p.add(i), ones);
+            }
+            _mm_sfence();
+        }
+        rest[2 * pairs..].fill(EMPTY);
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    keys.fill(EMPTY);
 }
 
 /// Splats a batch: each subpixel keeps the smallest key (nearest particle).
@@ -149,6 +184,18 @@ mod tests {
         while d < 1e30 {
             assert!(pack(d, -5.0) < pack(d * 1.001, -5.0));
             d *= 3.7;
+        }
+    }
+
+    #[test]
+    fn streaming_clear_empties_everything() {
+        for (w, h) in [(1, 1), (3, 5), (517, 301)] {
+            let mut buf = SplatBuffer::new(w, h).unwrap();
+            let all: Vec<Splat> = (0..w * h).map(|i| Splat { index: i, key: pack(1.0, i as f32) }).collect();
+            splat(&all, &buf);
+            assert!(buf.keys().all(|k| k != EMPTY));
+            buf.clear_streaming();
+            assert!(buf.keys().all(|k| k == EMPTY));
         }
     }
 
