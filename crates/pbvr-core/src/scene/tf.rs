@@ -131,12 +131,13 @@ impl TransferFunction {
         if !(hi > lo) {
             return self.opacity(lo);
         }
-        let mut xs = vec![lo];
-        xs.extend(self.opacity_points.iter().map(|p| p.0).filter(|&x| x > lo && x < hi));
-        xs.push(hi);
-        let mut integral = 0.0;
-        for w in xs.windows(2) {
-            integral += 0.5 * (self.opacity(w[0]) + self.opacity(w[1])) * (w[1] - w[0]);
+        // Trapezoids between lo, the interior breakpoints and hi (no allocation: called per cell).
+        let inner = self.opacity_points.iter().map(|p| p.0).filter(|&x| x > lo && x < hi);
+        let (mut integral, mut x0, mut a0) = (0.0, lo, self.opacity(lo));
+        for x in inner.chain(std::iter::once(hi)) {
+            let a = self.opacity(x);
+            integral += 0.5 * (a0 + a) * (x - x0);
+            (x0, a0) = (x, a);
         }
         integral / (hi - lo)
     }
