@@ -173,6 +173,44 @@ w("Counted by a counting `#[global_allocator]` in the `pbvr` binary around each 
   f"generate+splat {a['generate_splat']}, resolve {a['resolve']}. The hot path (generate+splat, resolve) allocates "
   "nothing: the subpixel buffer, the picture and the binners are reused. Prepare builds the per-cell plan of the new "
   "view and count/prefix its offsets vector (per frame, proportional to cells, not to particles).\n")
+k = J("rfa_paper")["splat_kernels"]
+best = max(k["atomic_per_s"], k["binned_per_s"])
+best_name = "atomic" if k["atomic_per_s"] >= k["binned_per_s"] else "binned"
+fr12 = J("rfa_paper_12M")["roofline"]
+c5 = J("cells_5000000")["settings"]["cells"]
+hot = all(J(x)["allocations_per_frame_after_first"][s] == 0 for x in ["rfa_paper", "rfa_paper_binned", "rfa_physical", "fighter_physical", "cells_5000000"] for s in ["generate_splat", "resolve"])
+yn = lambda b: "**met**" if b else "**missed**"
+w("### Targets (this run)\n")
+w("| target | measured | |")
+w("| --- | --- | --- |")
+w(f"| splat ≥ 150 M particles/s into 1200×800 at l = 5 | best kernel {best_name}: {M(best)} M/s on 12 M random particles | {yn(best >= 150e6)} |")
+w(f"| splat ≥ 2× a naive one-thread scatter of the same particles | naive {M(k['naive_1thread_per_s'])} M/s: atomic {k['atomic_per_s'] / k['naive_1thread_per_s']:.2f}×, binned {k['binned_vs_naive']:.2f}× | {yn(best >= 2 * k['naive_1thread_per_s'])} |")
+w(f"| full pipeline ≥ 50 % of the splat roofline at 12 M particles, l = 5, 1200×800 (rfa) | {fr12['fraction']:.2f} of the frame ({fr12['fraction_generate_splat']:.2f} for generate+splat alone) | {yn(fr12['fraction'] >= 0.5)} |")
+w(f"| frame time at fixed particles ≤ 1.3× from 55 k to 5 M cells | {f1 / f0:.2f}× | {yn(f1 / f0 <= 1.3)} |")
+w(f"| no allocation in the per-frame hot path after the first frame | generate+splat and resolve: 0 allocations in every run checked | {yn(hot)} |")
+w(f"| `pbvr gen --cells 5000000` within ±20 % | {c5} tetrahedra ({(c5 / 5e6 - 1) * 100:+.1f} %) | {yn(abs(c5 / 5e6 - 1) <= 0.2)} |")
+w("")
+w(f"How to read it, and what limits the splat (measured here): the naive scatter takes {1e9 / k['naive_1thread_per_s']:.0f} ns "
+  "per particle, one DRAM round trip per particle into the 192 MB buffer; 150 M/s means 6.7 ns per particle on "
+  "this machine's ~one core's worth of two vCPUs. The buffer is on transparent huge pages (1.4× on the naive "
+  "scatter in a separate test). The binned splat sorts each 64 K-particle batch into "
+  "32 KiB tiles and applies a tile under one lock with plain stores, so the misses of a tile overlap instead of "
+  "waiting on a locked instruction each; but it streams every particle four more times (queue, count, scatter to "
+  "bins, apply, 16 B each), and with 64 K batches a tile gets only ~11 particles per flush, so tiles are not "
+  "reused. Larger batches (256 K–4 M particles, measured) did not pay for their sort, and a full sort by subpixel "
+  "(apply ~150–200 M/s alone, separate test) cost more than the scatter it saves. Across the script runs of "
+  "2026-12-13 binned ÷ naive went from 0.8× (other builds running) to 2.1× (quiet machine) and binned ÷ atomic "
+  "from 0.8× to 1.2×: the extra passes are memory bandwidth that the other users share. The pipeline's own "
+  "particles come cell by cell and land on nearby subpixels, so the atomic splat mostly hits cache there: "
+  "measured interleaved (atomic, binned, atomic, ... 3 times, rfa at 12 M candidates) generate+splat took "
+  "164–167 ms with atomic against 172–193 ms with binned, so the pipeline keeps the atomic splat (`--splat binned` "
+  "switches). The pipeline-with-each-splat table above runs them one after the other, not interleaved: trust the "
+  "interleaved figure. Cells: the per-frame plan (prepare) is O(cells) per view (every cell's "
+  "vertices projected, its opacity over its scalar interval), "
+  f"{J('cells_5000000')['stages_ms']['prepare']['median']:.0f} ms at 5 M cells against "
+  f"{J('cells_55000')['stages_ms']['prepare']['median']:.0f} ms at 55 k, and generate+splat grows {g1 / g0:.2f}× "
+  "(per-cell setup for ~2 candidates a cell at 5 M cells). Caching the view-independent part of the plan "
+  "across frames (paper-mode counts do not depend on the view) would remove most of the first.\n")
 text = "\n".join(L) + "\n"
 md = open(md_path).read() if os.path.exists(md_path) else "# Benchmarks\n"
 b, e = "<!-- pbvr-bench:begin -->", "<!-- pbvr-bench:end -->"

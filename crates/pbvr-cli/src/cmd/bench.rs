@@ -29,7 +29,9 @@ pub struct Args {
     /// Degrees the camera turns about its view-up axis between frames.
     #[arg(long, default_value_t = 3.0)]
     degrees: f64,
-    /// Splat of the pipeline: atomic (straight atomic min, measured faster here) or binned (sorted by tile first).
+    /// Splat of the pipeline: atomic (straight atomic min; faster on the pipeline's cell-coherent
+    /// particles, measured interleaved) or binned (sorted by tile first, then plain stores under a
+    /// tile lock; faster on random particles); both give the same buffer.
     #[arg(long, default_value = "atomic", value_parser = ["atomic", "binned"])]
     splat: String,
     /// Skip the roofline and the splat kernels (faster; their JSON fields are null).
