@@ -1,0 +1,56 @@
+//! `pbvr bench --json` prints exactly one JSON object with the keys issue 4
+//! fixes (frame_ms, stages_ms, rates, roofline, peak RSS, settings), the hot
+//! path allocates nothing after the first frame, and `--backend gpu` is
+//! refused with a message (there is no GPU backend yet).
+
+use std::process::Command;
+
+const SCENES: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/scenes");
+
+fn pbvr(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_pbvr")).args(args).output().expect("run pbvr")
+}
+
+#[test]
+fn bench_json_has_every_key() {
+    let scene = format!("{SCENES}/rfa_small.json");
+    assert!(std::path::Path::new(&scene).is_file(), "test data missing: {scene}");
+    let o = pbvr(&["bench", &scene, "--frames", "3", "--warmup", "1", "--json", "--size", "200x120"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let s = String::from_utf8(o.stdout).unwrap();
+    assert_eq!(s.trim().lines().count(), 1, "exactly one JSON object");
+    let v: serde_json::Value = serde_json::from_str(s.trim()).unwrap();
+    for k in ["median", "min", "max"] {
+        assert!(v["frame_ms"][k].as_f64().unwrap() > 0.0, "frame_ms.{k}");
+        for st in ["prepare", "count_prefix", "generate_splat", "resolve", "readback"] {
+            assert!(v["stages_ms"][st][k].is_number(), "stages_ms.{st}.{k}");
+        }
+    }
+    assert_eq!(v["stages_ms"]["readback"]["median"], 0.0);
+    for k in ["candidates_per_s", "drawn_per_s", "peak_rss_bytes"] {
+        assert!(v[k].as_f64().unwrap() > 0.0, "{k}");
+    }
+    for k in ["splat_only_per_s", "generate_only_per_s", "fraction"] {
+        assert!(v["roofline"][k].as_f64().unwrap() > 0.0, "roofline.{k}");
+    }
+    assert_eq!(v["splat_kernels"]["identical"], true);
+    let set = &v["settings"];
+    for k in ["cells", "particles", "subpixel_level", "image", "threads", "backend", "adapter"] {
+        assert!(set.get(k).is_some(), "settings.{k}");
+    }
+    assert_eq!(set["cells"], 54596);
+    assert_eq!(set["image"], serde_json::json!([200, 120]));
+    let a = &v["allocations_per_frame_after_first"];
+    assert_eq!(a["generate_splat"], 0, "generate+splat allocates after the first frame");
+    assert_eq!(a["resolve"], 0, "resolve allocates after the first frame");
+}
+
+#[test]
+fn gpu_backend_is_refused() {
+    let scene = format!("{SCENES}/rfa_small.json");
+    let o = pbvr(&["bench", &scene, "--backend", "gpu"]);
+    assert!(!o.status.success());
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(e.contains("no GPU backend"), "{e}");
+    assert_eq!(e.trim().lines().count(), 1);
+}
