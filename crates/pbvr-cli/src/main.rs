@@ -5,6 +5,44 @@ use clap::{Parser, Subcommand};
 
 mod cmd;
 
+/// Counts heap allocations of the whole process (read by `pbvr bench` per stage).
+pub mod alloc_count {
+    use std::alloc::{GlobalAlloc, Layout, System};
+    use std::sync::atomic::{AtomicU64, Ordering};
+
+    static ALLOCATIONS: AtomicU64 = AtomicU64::new(0);
+
+    /// The system allocator, counting calls to `alloc` and `realloc`.
+    pub struct Counting;
+
+    // SAFETY: forwards every call to `System` unchanged.
+    unsafe impl GlobalAlloc for Counting {
+        unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+            ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+            System.alloc(layout)
+        }
+        unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+            System.dealloc(ptr, layout)
+        }
+        unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
+            ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+            System.alloc_zeroed(layout)
+        }
+        unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+            ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+            System.realloc(ptr, layout, new_size)
+        }
+    }
+
+    #[global_allocator]
+    static GLOBAL: Counting = Counting;
+
+    /// Allocations so far.
+    pub fn allocations() -> u64 {
+        ALLOCATIONS.load(Ordering::Relaxed)
+    }
+}
+
 /// Particle-based volume rendering of tetrahedral meshes.
 #[derive(Parser)]
 #[command(name = "pbvr", version, about)]
@@ -27,6 +65,8 @@ enum Command {
     Compare(cmd::compare::Args),
     /// Convergence figures: PSNR vs ensembles, subpixel level, p_max, layers, equal time (docs/quality.md).
     Converge(cmd::converge::Args),
+    /// Time N frames of a scene per stage, with the splat roofline.
+    Bench(cmd::bench::Args),
 }
 
 fn main() {
@@ -38,6 +78,7 @@ fn main() {
         Command::Demo(a) => cmd::demo::run(a),
         Command::Compare(a) => cmd::compare::run(a),
         Command::Converge(a) => cmd::converge::run(a),
+        Command::Bench(a) => cmd::bench::run(a),
     };
     if let Err(e) = result {
         eprintln!("pbvr: error: {e:#}");
