@@ -107,37 +107,28 @@ impl<'a> Cur<'a> {
     }
 
     fn floats(&mut self, section: &str, n: usize, ty: Ty) -> Result<Vec<f64>> {
-        if self.binary {
-            let sz = n.checked_mul(ty.size()).ok_or_else(|| self.err(section, "count overflow"))?;
-            let b = self.bytes(section, sz)?;
-            return Ok(num::to_f64(b, ty, true));
-        }
-        let rest = &self.b[self.pos..];
-        if n > num::max_ascii_numbers(rest.len()) {
-            return Err(self.err(section, format!("header count larger than file: {n} values cannot fit")));
-        }
-        let mut v = Vec::with_capacity(n);
-        while v.len() < n {
-            let Some((tok, next)) = next_token(self.b, self.pos) else {
-                return Err(self.err(section, format!("truncated: {} of {n} values present", v.len())));
-            };
-            let x = num::parse_f64(tok).ok_or_else(|| {
-                self.err(
-                    section,
-                    format!("'{}' is not a number ({} of {n} values read)", String::from_utf8_lossy(tok), v.len()),
-                )
-            })?;
-            v.push(x);
-            self.pos = next;
-        }
-        Ok(v)
+        self.numbers(section, n, ty, num::to_f64, num::parse_f64, "a number")
     }
 
     fn ints(&mut self, section: &str, n: usize, ty: Ty) -> Result<Vec<i64>> {
+        self.numbers(section, n, ty, num::to_i64, num::parse_i64, "an integer")
+    }
+
+    /// `n` values of `ty`: big-endian binary decoded by `decode`, or ASCII tokens read by
+    /// `parse`; every count is checked against the bytes left before allocating.
+    fn numbers<T>(
+        &mut self,
+        section: &str,
+        n: usize,
+        ty: Ty,
+        decode: fn(&[u8], Ty, bool) -> Vec<T>,
+        parse: fn(&[u8]) -> Option<T>,
+        what: &str,
+    ) -> Result<Vec<T>> {
         if self.binary {
             let sz = n.checked_mul(ty.size()).ok_or_else(|| self.err(section, "count overflow"))?;
             let b = self.bytes(section, sz)?;
-            return Ok(num::to_i64(b, ty, true));
+            return Ok(decode(b, ty, true));
         }
         let rest = &self.b[self.pos..];
         if n > num::max_ascii_numbers(rest.len()) {
@@ -148,8 +139,12 @@ impl<'a> Cur<'a> {
             let Some((tok, next)) = next_token(self.b, self.pos) else {
                 return Err(self.err(section, format!("truncated: {} of {n} values present", v.len())));
             };
-            let x = num::parse_i64(tok)
-                .ok_or_else(|| self.err(section, format!("'{}' is not an integer", String::from_utf8_lossy(tok))))?;
+            let x = parse(tok).ok_or_else(|| {
+                self.err(
+                    section,
+                    format!("'{}' is not {what} ({} of {n} values read)", String::from_utf8_lossy(tok), v.len()),
+                )
+            })?;
             v.push(x);
             self.pos = next;
         }
