@@ -7,6 +7,7 @@
 
 use crate::error::{Error, Result};
 use crate::mesh::{Field, Mesh};
+use crate::prepare::{Plan, PlanCache};
 use crate::render::Renderer;
 use crate::rng::pcg4d;
 use crate::sample::{SampleStats, Sampler, Sink};
@@ -15,6 +16,7 @@ use crate::scene::Scene;
 use crate::splat::binned::{splat_naive, Binner, BIN_CAPACITY};
 use crate::splat::{pack, splat, Splat, SplatBuffer, EMPTY};
 use rayon::prelude::*;
+use std::borrow::Cow;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Mutex;
 use std::time::Instant;
@@ -94,6 +96,10 @@ pub struct FrameLoop {
     buffer: Option<SplatBuffer>,
     pixels: Vec<[f32; 3]>,
     binners: Mutex<Vec<Binner>>,
+    /// Paper mode with a cached plan: the prefix sums per (plan address, seed, ensemble). The
+    /// rounded counts depend only on the seed, the ensemble and the (view-independent) cells, so
+    /// later frames reuse them.
+    offsets: Vec<(usize, u32, u32, Vec<u64>)>,
     /// Splat used.
     pub kind: SplatKind,
 }
@@ -116,7 +122,7 @@ impl Sink for PooledBinner<'_> {
 impl FrameLoop {
     /// An empty loop (buffers are made by the first frame).
     pub fn new(kind: SplatKind) -> FrameLoop {
-        FrameLoop { buffer: None, pixels: Vec::new(), binners: Mutex::new(Vec::new()), kind }
+        FrameLoop { buffer: None, pixels: Vec::new(), binners: Mutex::new(Vec::new()), offsets: Vec::new(), kind }
     }
 
     /// The subpixel buffer of the last frame.
@@ -162,17 +168,20 @@ impl FrameLoop {
     }
 
     /// Renders one frame of `scene` (camera already placed), timing each stage; `allocs` reads
-    /// the caller's allocation counter (or returns 0).
+    /// the caller's allocation counter (or returns 0). `cache` is the view-independent plan
+    /// ([`Renderer::plan_cache`], made once before the frames): paper mode then does no per-cell
+    /// work in prepare, physical mode plans the view from it.
     pub fn frame(
         &mut self,
         mesh: &Mesh,
         scene: &Scene,
         field: &Field,
+        cache: &PlanCache,
         allocs: &dyn Fn() -> u64,
     ) -> Result<FrameRecord> {
         let t0 = Instant::now();
         let a0 = allocs();
-        let r = Renderer::new(mesh, scene, field)?;
+        let r = Renderer::with_cache(mesh, scene, field, cache)?;
         let (w, h) = (r.view.width, r.view.height);
         let fresh = !matches!(&self.buffer, Some(b) if b.width == w && b.height == h);
         if fresh {
@@ -190,7 +199,24 @@ impl FrameLoop {
         let ens = scene.pbvr.ensembles.max(1);
         for e in 0..ens {
             let (t, a) = (Instant::now(), allocs());
-            let offsets = r.plan.offsets(r.seed, e);
+            let fresh_offsets;
+            let offsets: &[u64] = match &r.plan {
+                Cow::Borrowed(plan) => {
+                    let key = (*plan as *const Plan as usize, r.seed, e);
+                    let i = match self.offsets.iter().position(|o| (o.0, o.1, o.2) == key) {
+                        Some(i) => i,
+                        None => {
+                            self.offsets.push((key.0, key.1, key.2, plan.offsets(r.seed, e)));
+                            self.offsets.len() - 1
+                        }
+                    };
+                    &self.offsets[i].3
+                }
+                Cow::Owned(plan) => {
+                    fresh_offsets = plan.offsets(r.seed, e);
+                    &fresh_offsets
+                }
+            };
             rec.times.count += ms(t);
             rec.allocs.count += allocs() - a;
             let (t, a) = (Instant::now(), allocs());
@@ -198,7 +224,7 @@ impl FrameLoop {
             if !(fresh && e == 0) {
                 buffer.clear_streaming();
             }
-            rec.stats = rec.stats + self.splat(&r, &offsets, e);
+            rec.stats = rec.stats + self.splat(&r, offsets, e);
             rec.times.generate_splat += ms(t);
             rec.allocs.generate_splat += allocs() - a;
             let (t, a) = (Instant::now(), allocs());

@@ -6,12 +6,13 @@
 use crate::error::{Error, Result};
 use crate::mesh::Mesh;
 use crate::picture::Picture;
-use crate::prepare::{Lut, Plan, Scalars, View, MAX_CANDIDATES};
+use crate::prepare::{Lut, Plan, PlanCache, Scalars, View, MAX_CANDIDATES};
 use crate::resolve::resolve_into;
 use crate::sample::{SampleStats, Sampler};
 use crate::scene::tf::TransferFunction;
 use crate::scene::{Mode, Scene};
 use crate::splat::SplatBuffer;
+use std::borrow::Cow;
 use std::time::Instant;
 
 /// How to run a render (not what to draw: that is the scene).
@@ -85,14 +86,22 @@ pub fn color_lut(tf: &TransferFunction) -> Lut<3> {
     Lut::new(p[0].0, p[p.len() - 1].0, |s| tf.color(s))
 }
 
+/// p_max of a paper-mode scene (0 in physical mode).
+fn paper_particles(scene: &Scene, mode: Mode) -> Result<u64> {
+    Ok(match mode {
+        Mode::Paper => scene.pbvr.particles.ok_or_else(|| Error::Refused("paper mode needs pbvr.particles".into()))?,
+        Mode::Physical => 0,
+    })
+}
+
 /// A frame ready to be sampled: the view, the plan and the tables.
 pub struct Renderer<'a> {
     /// The mesh drawn.
     pub mesh: &'a Mesh,
     /// The subpixel view (camera fitted to the mesh).
     pub view: View,
-    /// Per-cell plan.
-    pub plan: Plan,
+    /// Per-cell plan (borrowed from a [`PlanCache`] in paper mode with [`Renderer::with_cache`]).
+    pub plan: Cow<'a, Plan>,
     /// Scalar source.
     pub scalars: Scalars<'a>,
     /// Paper: opacity; physical: extinction.
@@ -110,6 +119,53 @@ pub struct Renderer<'a> {
 impl<'a> Renderer<'a> {
     /// Prepares a frame of `scene` (its field looked up in `mesh`, the camera fitted to the mesh).
     pub fn new(mesh: &'a Mesh, scene: &Scene, field: &'a crate::mesh::Field) -> Result<Renderer<'a>> {
+        Renderer::build(mesh, scene, field, |view, scalars, mode, particles| {
+            let p = &scene.pbvr;
+            let plan = Plan::new(mesh, scalars, &scene.transfer_function, view, mode, particles, p.skip_threshold)?;
+            Ok(Cow::Owned(plan))
+        })
+    }
+
+    /// The view-independent plan of `scene` for [`Renderer::with_cache`] (every view of the same
+    /// mesh, field, opacity transfer function, mode, p_max and skip threshold can share it).
+    pub fn plan_cache(mesh: &Mesh, scene: &Scene, field: &crate::mesh::Field) -> Result<PlanCache> {
+        let p = &scene.pbvr;
+        let mode = p.effective_mode();
+        let scalars = Scalars::of(field, p.nonfinite_transparent)?;
+        let particles = paper_particles(scene, mode)?;
+        PlanCache::new(mesh, scalars, &scene.transfer_function, mode, particles, p.skip_threshold)
+    }
+
+    /// Like [`Renderer::new`], the view-independent part of the plan taken from `cache` (made by
+    /// [`Renderer::plan_cache`] for the same mesh, field and settings; refused otherwise). Paper
+    /// mode borrows the cached plan and does no per-cell work for the view: off-screen cells are
+    /// sampled too (their particles fall off the splat, so the picture is bit-identical to
+    /// [`Renderer::new`]'s) and the plan's `cells_culled` is 0. Physical mode plans the view from
+    /// the cached per-cell extinction bounds.
+    pub fn with_cache(
+        mesh: &'a Mesh,
+        scene: &Scene,
+        field: &'a crate::mesh::Field,
+        cache: &'a PlanCache,
+    ) -> Result<Renderer<'a>> {
+        Renderer::build(mesh, scene, field, |view, scalars, mode, particles| {
+            let tf = &scene.transfer_function;
+            if !cache.matches(mesh, scalars, tf, mode, particles, scene.pbvr.skip_threshold) {
+                return Err(Error::Refused("the plan cache was made for another mesh, field or settings".into()));
+            }
+            Ok(match cache.paper_plan() {
+                Some(p) => Cow::Borrowed(p),
+                None => Cow::Owned(cache.plan(mesh, view)?),
+            })
+        })
+    }
+
+    fn build(
+        mesh: &'a Mesh,
+        scene: &Scene,
+        field: &'a crate::mesh::Field,
+        plan: impl FnOnce(&View, Scalars<'a>, Mode, u64) -> Result<Cow<'a, Plan>>,
+    ) -> Result<Renderer<'a>> {
         let p = &scene.pbvr;
         let mode = p.effective_mode();
         let scalars = Scalars::of(field, p.nonfinite_transparent)?;
@@ -117,11 +173,8 @@ impl<'a> Renderer<'a> {
         camera.fit_clipping(&mesh.bounds);
         let view = View::new(&camera, p.subpixel_level);
         let tf = &scene.transfer_function;
-        let particles = match mode {
-            Mode::Paper => p.particles.ok_or_else(|| Error::Refused("paper mode needs pbvr.particles".into()))?,
-            Mode::Physical => 0,
-        };
-        let plan = Plan::new(mesh, scalars, tf, &view, mode, particles, p.skip_threshold)?;
+        let particles = paper_particles(scene, mode)?;
+        let plan = plan(&view, scalars, mode, particles)?;
         let total = plan.expected_total * p.ensembles as f64;
         if !(total <= MAX_CANDIDATES) {
             return Err(Error::Refused(format!(

@@ -329,3 +329,58 @@ fn absurd_requests_are_refused() {
     assert!(render(&mesh, &s2, &RenderOptions::default()).is_ok());
     assert!(render(&mesh, &s, &RenderOptions { threads: Some(0) }).is_err());
 }
+
+/// Renders `r`'s ensembles like `render` does.
+fn picture_of(r: &Renderer, s: &Scene) -> Picture {
+    let buf = r.buffer().unwrap();
+    let mut pic = Picture::filled(s.camera.width, s.camera.height, [0.0; 3]);
+    let ens = s.pbvr.ensembles.max(1);
+    for e in 0..ens {
+        if e > 0 {
+            buf.clear();
+        }
+        r.splat(e, &buf);
+        r.resolve_into(&buf, &r.colors, 1.0 / ens as f32, &mut pic);
+    }
+    pic
+}
+
+/// One view-independent plan cache for two views gives the same pictures, bit for bit, as fresh
+/// renders, in both modes (paper: the unculled cached plan; physical: the view planned from it).
+#[test]
+fn cached_plan_gives_the_fresh_picture_for_every_view() {
+    for mode in [Mode::Paper, Mode::Physical] {
+        let (mesh, s0) = gaussians(Some(mode), 1);
+        let field = mesh.field("gaussians").unwrap();
+        let cache = Renderer::plan_cache(&mesh, &s0, &field).unwrap();
+        // The second view is close and off-axis, so that some cells are off-screen.
+        let close = Camera::new(
+            DVec3::new(0.8, -0.5, 0.4),
+            DVec3::new(0.5, 0.5, 0.0),
+            DVec3::Z,
+            Projection::Perspective { view_angle: 35.0 },
+            48,
+            32,
+        )
+        .unwrap();
+        for (k, cam) in [s0.camera, close].into_iter().enumerate() {
+            let mut s = s0.clone();
+            s.camera = cam;
+            let (fresh, st) = render(&mesh, &s, &RenderOptions::default()).unwrap();
+            if k == 1 {
+                assert!(st.cells_culled > 0, "{mode:?}: the close view culls nothing");
+            }
+            let r = Renderer::with_cache(&mesh, &s, &field, &cache).unwrap();
+            let cached = picture_of(&r, &s);
+            assert!(fresh.pixels.iter().any(|p| p[0] > 0.02), "{mode:?} view {k}: image is empty");
+            assert_eq!(cached, fresh, "{mode:?} view {k}: cached plan changed the picture");
+            let direct = picture_of(&Renderer::new(&mesh, &s, &field).unwrap(), &s);
+            assert_eq!(direct, fresh);
+        }
+        // A cache of other settings is refused.
+        let mut other = s0.clone();
+        other.pbvr.skip_threshold = 0.5;
+        other.transfer_function.opacity_points[2].1 = 0.9;
+        assert!(Renderer::with_cache(&mesh, &other, &field, &cache).is_err(), "{mode:?}: stale cache accepted");
+    }
+}

@@ -90,9 +90,13 @@ fn measure(a: &Args, scene: &Scene, mesh: &pbvr_core::Mesh, kind: SplatKind, loa
     let mut records: Vec<FrameRecord> = Vec::with_capacity(a.frames);
     let counter = || crate::alloc_count::allocations();
     let mut frame_scene = scene.clone();
+    // The view-independent plan, once for all frames (paper mode: the whole plan).
+    let t = std::time::Instant::now();
+    let cache = Renderer::plan_cache(mesh, scene, &field)?;
+    let plan_cache_ms = t.elapsed().as_secs_f64() * 1e3;
     for f in 0..a.warmup + a.frames {
         frame_scene.camera = bench::rotate(&scene.camera, a.degrees * f as f64)?;
-        let rec = fl.frame(mesh, &frame_scene, &field, &counter)?;
+        let rec = fl.frame(mesh, &frame_scene, &field, &cache, &counter)?;
         if f >= a.warmup {
             records.push(rec);
         }
@@ -167,6 +171,7 @@ fn measure(a: &Args, scene: &Scene, mesh: &pbvr_core::Mesh, kind: SplatKind, loa
         "warmup": a.warmup,
         "degrees_per_frame": a.degrees,
         "load_ms": load_ms,
+        "plan_cache_ms": plan_cache_ms,
     });
     let v = json!({
         "frame_ms": stat(&frame),

@@ -199,14 +199,323 @@ pub fn visible_volume(mesh: &Mesh, scalars: Scalars, tf: &TransferFunction, skip
     Ok(v)
 }
 
-enum Decision {
-    Sample(f64, f32),
-    Skip,
-    Cull,
+/// What identifies the inputs of a [`PlanCache`] (the mesh and scalars by address and length).
+#[derive(Clone, Debug, PartialEq)]
+struct CacheKey {
+    tets: (usize, usize),
+    scalars: (usize, usize, bool),
+    opacity_points: Vec<(f64, f64)>,
+    unit_distance: f64,
+    mode: Mode,
+    particles: u64,
+    skip_threshold: f64,
+}
+
+impl CacheKey {
+    fn new(mesh: &Mesh, scalars: Scalars, tf: &TransferFunction, mode: Mode, particles: u64, skip: f64) -> CacheKey {
+        let scalars = match scalars {
+            Scalars::Point(v) => (v.as_ptr() as usize, v.len(), true),
+            Scalars::Cell(v) => (v.as_ptr() as usize, v.len(), false),
+        };
+        CacheKey {
+            tets: (mesh.tets.as_ptr() as usize, mesh.tets.len()),
+            scalars,
+            opacity_points: tf.opacity_points.clone(),
+            unit_distance: tf.unit_distance,
+            mode,
+            particles: if mode == Mode::Paper { particles } else { 0 },
+            skip_threshold: if mode == Mode::Paper { skip } else { 0.0 },
+        }
+    }
+}
+
+#[derive(Clone, Debug)]
+enum Base {
+    /// Every kept cell with its Eq. 1 count (no culling): the same for every view.
+    Paper(Plan),
+    /// The cells with τ_max > 0 and their τ_max (the view only scales them).
+    Physical { cells: Vec<u32>, tau: Vec<f64>, skipped: u64 },
+}
+
+/// The view-independent part of the per-cell plan, built once per (mesh, scalars, opacity
+/// transfer function, mode, p_max, skip_threshold) and reused for every view (`pbvr bench`
+/// turns the camera every frame): paper mode's skip decisions and Eq. 1 counts, physical
+/// mode's per-cell τ_max over the scalar interval.
+///
+/// [`PlanCache::plan`] adds the view: culling (and, physical, the view-dependent density) and
+/// equals what [`Plan::new`] gives. [`PlanCache::paper_plan`] is paper mode's plan without
+/// any per-view work: it also samples off-screen cells (their particles are dropped at the
+/// splat, so the picture is the same, bit for bit) and reports `cells_culled` and
+/// `cells_near_clipped` as 0.
+#[derive(Clone, Debug)]
+pub struct PlanCache {
+    key: CacheKey,
+    cells_total: u64,
+    base: Base,
+}
+
+/// (X, Y, z) of a cell's 4 vertices, its smallest z, and whether it crosses the near plane.
+type Projected = ([(f64, f64, f64); 4], f64, bool);
+
+/// Subpixel projections of a cell's vertices, its smallest view depth, and whether it crosses
+/// the near plane; `None` when it lies off-screen or entirely before the near plane.
+#[inline]
+fn project_cell(mesh: &Mesh, view: &View, c: usize) -> Option<Projected> {
+    let pts = mesh.tets[c].map(|i| mesh.point(i));
+    let proj = pts.map(|p| view.project(DVec3::from(p)));
+    let zmin = proj.iter().map(|q| q.2).fold(f64::INFINITY, f64::min);
+    let zmax = proj.iter().map(|q| q.2).fold(f64::NEG_INFINITY, f64::max);
+    if zmax < view.z_near {
+        return None;
+    }
+    let clipped = zmin < view.z_near;
+    if !clipped {
+        let (w, h) = (view.width as f64, view.height as f64);
+        let off = proj.iter().all(|q| q.0 < 0.0)
+            || proj.iter().all(|q| q.0 >= w)
+            || proj.iter().all(|q| q.1 < 0.0)
+            || proj.iter().all(|q| q.1 >= h);
+        if off {
+            return None;
+        }
+    }
+    Some((proj, zmin, clipped))
+}
+
+/// The scalar interval of a cell, `None` if it touches a non-finite value.
+#[inline]
+fn interval(mesh: &Mesh, scalars: Scalars, c: usize) -> Option<(f64, f64)> {
+    let s = scalars.at(mesh, c);
+    if s.iter().any(|v| !v.is_finite()) {
+        return None;
+    }
+    let lo = s.iter().copied().fold(f32::INFINITY, f32::min) as f64;
+    let hi = s.iter().copied().fold(f32::NEG_INFINITY, f32::max) as f64;
+    Some((lo, hi))
+}
+
+fn too_many(c: u32, e: f64) -> Error {
+    Error::Refused(format!(
+        "cell {c} would need {e:.3e} candidates (at most {} per cell); \
+         the camera is too close or the opacity too high for this subpixel level",
+        CELL_STREAM - 1
+    ))
+}
+
+/// Cells per parallel chunk when building plans (each chunk's output is concatenated in order).
+const CHUNK: usize = 1 << 16;
+
+/// Per chunk of candidate cells: sampled cells, expectations, acceptance factors, stats.
+type Part = Result<(Vec<u32>, Vec<f64>, Vec<f32>, PrepareStats)>;
+
+fn concat(parts: Vec<Part>, mode: Mode, mut stats: PrepareStats) -> Result<Plan> {
+    let mut parts_ok = Vec::with_capacity(parts.len());
+    for p in parts {
+        parts_ok.push(p?);
+    }
+    let n: usize = parts_ok.iter().map(|p| p.0.len()).sum();
+    let (mut cells, mut expected, mut accept) = (Vec::with_capacity(n), Vec::with_capacity(n), Vec::with_capacity(n));
+    let mut total = 0.0;
+    for (c, e, k, st) in parts_ok {
+        cells.extend_from_slice(&c);
+        accept.extend_from_slice(&k);
+        // Σ expected in cell order, as one sequential sum (the same as before chunking).
+        for &x in &e {
+            total += x;
+        }
+        expected.extend_from_slice(&e);
+        stats.cells_sampled += st.cells_sampled;
+        stats.cells_skipped += st.cells_skipped;
+        stats.cells_culled += st.cells_culled;
+        stats.cells_near_clipped += st.cells_near_clipped;
+    }
+    Ok(Plan { mode, cells, expected, accept, stats, expected_total: total })
+}
+
+impl PlanCache {
+    /// Builds the view-independent part. `particles` is p_max for paper mode (ignored in physical mode).
+    pub fn new(
+        mesh: &Mesh,
+        scalars: Scalars,
+        tf: &TransferFunction,
+        mode: Mode,
+        particles: u64,
+        skip_threshold: f64,
+    ) -> Result<PlanCache> {
+        if mode == Mode::Paper && !(particles > 0 && (particles as f64) <= MAX_CANDIDATES) {
+            return Err(Error::Refused(format!("particles must be in 1..={MAX_CANDIDATES:e}, got {particles}")));
+        }
+        let key = CacheKey::new(mesh, scalars, tf, mode, particles, skip_threshold);
+        let n = mesh.tets.len();
+        let cells_total = n as u64;
+        let base = match mode {
+            Mode::Paper => {
+                // V_grid of Eq. 1 is the volume the transfer function shows: the cells that
+                // empty-space skipping keeps (view-independent), so p_max particles are spread over
+                // what is drawn and a mostly transparent mesh does not starve the visible part
+                // (docs/rendering.md).
+                let per_volume = particles as f64 / visible_volume(mesh, scalars, tf, skip_threshold)?;
+                let parts: Vec<Part> = (0..n.div_ceil(CHUNK))
+                    .into_par_iter()
+                    .map(|k| {
+                        let (mut cells, mut expected, mut accept) = (Vec::new(), Vec::new(), Vec::new());
+                        let mut st = PrepareStats::default();
+                        for c in k * CHUNK..((k + 1) * CHUNK).min(n) {
+                            let e = match interval(mesh, scalars, c) {
+                                Some((lo, hi)) if tf.mean_opacity_in(lo, hi) >= skip_threshold => {
+                                    mesh.volumes[c] as f64 * per_volume
+                                }
+                                _ => 0.0,
+                            };
+                            if e > 0.0 {
+                                if !(e < (CELL_STREAM - 1) as f64) {
+                                    return Err(too_many(c as u32, e));
+                                }
+                                st.cells_sampled += 1;
+                                cells.push(c as u32);
+                                expected.push(e);
+                                accept.push(1.0);
+                            } else {
+                                st.cells_skipped += 1;
+                            }
+                        }
+                        Ok((cells, expected, accept, st))
+                    })
+                    .collect();
+                let stats = PrepareStats { cells_total, ..Default::default() };
+                Base::Paper(concat(parts, Mode::Paper, stats)?)
+            }
+            Mode::Physical => {
+                let parts: Vec<(Vec<u32>, Vec<f64>, u64)> = (0..n.div_ceil(CHUNK))
+                    .into_par_iter()
+                    .map(|k| {
+                        let (mut cells, mut tau, mut skipped) = (Vec::new(), Vec::new(), 0u64);
+                        for c in k * CHUNK..((k + 1) * CHUNK).min(n) {
+                            let t = match interval(mesh, scalars, c) {
+                                Some((lo, hi)) => -(1.0 - tf.max_opacity_in(lo, hi)).ln() / tf.unit_distance,
+                                None => 0.0,
+                            };
+                            if t > 0.0 {
+                                cells.push(c as u32);
+                                tau.push(t);
+                            } else {
+                                skipped += 1;
+                            }
+                        }
+                        (cells, tau, skipped)
+                    })
+                    .collect();
+                let m: usize = parts.iter().map(|p| p.0.len()).sum();
+                let (mut cells, mut tau, mut skipped) = (Vec::with_capacity(m), Vec::with_capacity(m), 0);
+                for (c, t, s) in parts {
+                    cells.extend_from_slice(&c);
+                    tau.extend_from_slice(&t);
+                    skipped += s;
+                }
+                Base::Physical { cells, tau, skipped }
+            }
+        };
+        Ok(PlanCache { key, cells_total, base })
+    }
+
+    /// Whether this cache was built for these inputs (the mesh and scalars compared by address).
+    pub fn matches(
+        &self,
+        mesh: &Mesh,
+        scalars: Scalars,
+        tf: &TransferFunction,
+        mode: Mode,
+        particles: u64,
+        skip_threshold: f64,
+    ) -> bool {
+        self.key == CacheKey::new(mesh, scalars, tf, mode, particles, skip_threshold)
+    }
+
+    /// Mode the cache was built for.
+    pub fn mode(&self) -> Mode {
+        self.key.mode
+    }
+
+    /// Paper mode: the plan of every view, without culling (`None` in physical mode).
+    pub fn paper_plan(&self) -> Option<&Plan> {
+        match &self.base {
+            Base::Paper(p) => Some(p),
+            Base::Physical { .. } => None,
+        }
+    }
+
+    /// The plan for `view` (culled; physical: the view's densities). Equal to [`Plan::new`] with
+    /// the cache's inputs. Cells skipped as transparent count as skipped whether or not they are
+    /// also off-screen (they are never projected); `cells_culled` counts the others off-screen.
+    pub fn plan(&self, mesh: &Mesh, view: &View) -> Result<Plan> {
+        let (mode, cells, skipped) = match &self.base {
+            Base::Paper(p) => (Mode::Paper, &p.cells, p.stats.cells_skipped),
+            Base::Physical { cells, skipped, .. } => (Mode::Physical, cells, *skipped),
+        };
+        let parts: Vec<Part> = cells
+            .par_chunks(CHUNK)
+            .enumerate()
+            .map(|(k, chunk)| {
+                let (mut out, mut expected, mut accept) = (Vec::new(), Vec::new(), Vec::new());
+                let mut st = PrepareStats::default();
+                for (j, &c) in chunk.iter().enumerate() {
+                    let i = k * CHUNK + j;
+                    let Some((proj, zmin, clipped)) = project_cell(mesh, view, c as usize) else {
+                        st.cells_culled += 1;
+                        continue;
+                    };
+                    let (e, a) = match &self.base {
+                        Base::Paper(p) => (p.expected[i], p.accept[i]),
+                        Base::Physical { tau, .. } => {
+                            let (tau, volume) = (tau[i], mesh.volumes[c as usize] as f64);
+                            match view.perspective {
+                                None => {
+                                    let s2 = view.ortho_side * view.ortho_side;
+                                    (volume * tau / s2, (1.0 / tau) as f32)
+                                }
+                                Some(p) => {
+                                    let z0 = zmin.max(view.z_near);
+                                    let g = if clipped {
+                                        p.g_corner
+                                    } else {
+                                        proj.iter()
+                                            .map(|q| {
+                                                let (u, v) = ((q.0 - p.cx) * p.c, (q.1 - p.cy) * p.c);
+                                                (1.0 + u * u + v * v).sqrt()
+                                            })
+                                            .fold(1.0, f64::max)
+                                            .min(p.g_corner)
+                                    };
+                                    let rho = tau * g / (p.c * p.c * z0 * z0);
+                                    (volume * rho, (z0 * z0 / (tau * g)) as f32)
+                                }
+                            }
+                        }
+                    };
+                    if e > 0.0 {
+                        if !(e < (CELL_STREAM - 1) as f64) {
+                            return Err(too_many(c, e));
+                        }
+                        st.cells_sampled += 1;
+                        st.cells_near_clipped += clipped as u64;
+                        out.push(c);
+                        expected.push(e);
+                        accept.push(a);
+                    } else {
+                        st.cells_skipped += 1;
+                    }
+                }
+                Ok((out, expected, accept, st))
+            })
+            .collect();
+        let stats = PrepareStats { cells_total: self.cells_total, cells_skipped: skipped, ..Default::default() };
+        concat(parts, mode, stats)
+    }
 }
 
 impl Plan {
     /// Plans one frame. `particles` is p_max for paper mode (ignored in physical mode).
+    /// The same as [`PlanCache::new`] then [`PlanCache::plan`]: keep the cache to plan other views.
     pub fn new(
         mesh: &Mesh,
         scalars: Scalars,
@@ -216,114 +525,7 @@ impl Plan {
         particles: u64,
         skip_threshold: f64,
     ) -> Result<Plan> {
-        if mode == Mode::Paper && !(particles > 0 && (particles as f64) <= MAX_CANDIDATES) {
-            return Err(Error::Refused(format!("particles must be in 1..={MAX_CANDIDATES:e}, got {particles}")));
-        }
-        // V_grid of Eq. 1 is the volume the transfer function shows: the cells that empty-space
-        // skipping keeps (view-independent), so p_max particles are spread over what is drawn and a
-        // mostly transparent mesh does not starve the visible part (docs/rendering.md).
-        let per_volume = match mode {
-            Mode::Paper => particles as f64 / visible_volume(mesh, scalars, tf, skip_threshold)?,
-            Mode::Physical => 0.0,
-        };
-        let decide = |c: usize| -> (Decision, bool) {
-            let s = scalars.at(mesh, c);
-            if s.iter().any(|v| !v.is_finite()) {
-                return (Decision::Skip, false);
-            }
-            let lo = s.iter().copied().fold(f32::INFINITY, f32::min) as f64;
-            let hi = s.iter().copied().fold(f32::NEG_INFINITY, f32::max) as f64;
-            let pts = mesh.tets[c].map(|i| mesh.point(i));
-            let proj = pts.map(|p| view.project(DVec3::from(p)));
-            let zmin = proj.iter().map(|q| q.2).fold(f64::INFINITY, f64::min);
-            let zmax = proj.iter().map(|q| q.2).fold(f64::NEG_INFINITY, f64::max);
-            if zmax < view.z_near {
-                return (Decision::Cull, false);
-            }
-            let clipped = zmin < view.z_near;
-            if !clipped {
-                let (w, h) = (view.width as f64, view.height as f64);
-                let off = proj.iter().all(|q| q.0 < 0.0)
-                    || proj.iter().all(|q| q.0 >= w)
-                    || proj.iter().all(|q| q.1 < 0.0)
-                    || proj.iter().all(|q| q.1 >= h);
-                if off {
-                    return (Decision::Cull, false);
-                }
-            }
-            let volume = mesh.volumes[c] as f64;
-            let d = match mode {
-                Mode::Paper => {
-                    if tf.mean_opacity_in(lo, hi) < skip_threshold {
-                        Decision::Skip
-                    } else {
-                        Decision::Sample(volume * per_volume, 1.0)
-                    }
-                }
-                Mode::Physical => {
-                    let tau = -(1.0 - tf.max_opacity_in(lo, hi)).ln() / tf.unit_distance;
-                    if !(tau > 0.0) {
-                        Decision::Skip
-                    } else {
-                        match view.perspective {
-                            None => {
-                                let s2 = view.ortho_side * view.ortho_side;
-                                Decision::Sample(volume * tau / s2, (1.0 / tau) as f32)
-                            }
-                            Some(p) => {
-                                let z0 = zmin.max(view.z_near);
-                                let g = if clipped {
-                                    p.g_corner
-                                } else {
-                                    proj.iter()
-                                        .map(|q| {
-                                            let (u, v) = ((q.0 - p.cx) * p.c, (q.1 - p.cy) * p.c);
-                                            (1.0 + u * u + v * v).sqrt()
-                                        })
-                                        .fold(1.0, f64::max)
-                                        .min(p.g_corner)
-                                };
-                                let rho = tau * g / (p.c * p.c * z0 * z0);
-                                Decision::Sample(volume * rho, (z0 * z0 / (tau * g)) as f32)
-                            }
-                        }
-                    }
-                }
-            };
-            (d, clipped)
-        };
-        let decisions: Vec<(u32, Decision, bool)> = (0..mesh.tets.len())
-            .into_par_iter()
-            .map(|c| {
-                let (d, clipped) = decide(c);
-                (c as u32, d, clipped)
-            })
-            .collect();
-        let mut stats = PrepareStats { cells_total: mesh.tets.len() as u64, ..Default::default() };
-        let (mut cells, mut expected, mut accept) = (Vec::new(), Vec::new(), Vec::new());
-        let mut total = 0.0;
-        for (c, d, clipped) in decisions {
-            match d {
-                Decision::Sample(e, k) if e > 0.0 => {
-                    if !(e < (CELL_STREAM - 1) as f64) {
-                        return Err(Error::Refused(format!(
-                            "cell {c} would need {e:.3e} candidates (at most {} per cell); \
-                             the camera is too close or the opacity too high for this subpixel level",
-                            CELL_STREAM - 1
-                        )));
-                    }
-                    stats.cells_sampled += 1;
-                    stats.cells_near_clipped += clipped as u64;
-                    cells.push(c);
-                    expected.push(e);
-                    accept.push(k);
-                    total += e;
-                }
-                Decision::Sample(..) | Decision::Skip => stats.cells_skipped += 1,
-                Decision::Cull => stats.cells_culled += 1,
-            }
-        }
-        Ok(Plan { mode, cells, expected, accept, stats, expected_total: total })
+        PlanCache::new(mesh, scalars, tf, mode, particles, skip_threshold)?.plan(mesh, view)
     }
 
     /// Prefix sum of the stochastically rounded counts for `ensemble`: `offsets[i]..offsets[i+1]`
