@@ -10,6 +10,10 @@ mappers read scalar opacity as an attenuation coefficient (SCENE.md's `a` is
 "a slab of unit_distance attenuates by 1 - a"). Off screen through Mesa's
 OSMesa (apt-get install libosmesa6; pip install vtk numpy pillow).
 
+The ray integrator defaults to VTK's homogeneous one (as in the script that
+made the shared references' conventions); `--integrator auto` leaves VTK's own
+choice, which came out at ~14 dB here.
+
 pbvr: `pbvr render SCENE --mode physical --ensembles R --json` for several R,
 then PSNR with the same function as the VTK images.
 
@@ -40,7 +44,7 @@ def psnr(a_path, b_path):
     return math.inf if mse == 0 else 10.0 * math.log10(255.0 ** 2 / mse)
 
 
-def vtk_render(scene_path, mapper_name, out_png):
+def vtk_render(scene_path, mapper_name, out_png, integrator="homogeneous"):
     import vtk
 
     with open(scene_path) as fh:
@@ -72,6 +76,12 @@ def vtk_render(scene_path, mapper_name, out_png):
         "projected": vtk.vtkProjectedTetrahedraMapper,
         "zsweep": vtk.vtkUnstructuredGridVolumeZSweepMapper,
     }[mapper_name]()
+    integ = {"linear": vtk.vtkUnstructuredGridLinearRayIntegrator,
+             "partial": vtk.vtkUnstructuredGridPartialPreIntegration,
+             "preint": vtk.vtkUnstructuredGridPreIntegration,
+             "homogeneous": vtk.vtkUnstructuredGridHomogeneousRayIntegrator}.get(integrator)
+    if integ is not None and mapper_name != "projected":
+        mapper.SetRayIntegrator(integ())
     mapper.SetInputData(grid)
     vol = vtk.vtkVolume()
     vol.SetMapper(mapper)
@@ -118,6 +128,10 @@ def main():
     ap.add_argument("--ensembles", default="1,4,16")
     ap.add_argument("--out-dir", default="out/peers")
     ap.add_argument("--json", default=None)
+    ap.add_argument("--integrator", default="homogeneous",
+                    choices=["auto", "linear", "partial", "preint", "homogeneous"],
+                    help="VTK ray integrator for raycast/zsweep (homogeneous, as the reference script; "
+                         "VTK's auto choice gives ~14 dB here)")
     a = ap.parse_args()
     os.makedirs(a.out_dir, exist_ok=True)
     rows = []
@@ -126,7 +140,7 @@ def main():
         ref = os.path.join(a.reference_dir, name + ".png")
         for m in [x for x in a.mappers.split(",") if x]:
             out = os.path.join(a.out_dir, f"{name}_vtk_{m}.png")
-            dt = vtk_render(scene, m, out)
+            dt = vtk_render(scene, m, out, a.integrator)
             row = {"scene": name, "renderer": f"vtk-{m}", "seconds": dt, "psnr": psnr(out, ref)}
             print(json.dumps(row), flush=True)
             rows.append(row)
