@@ -201,6 +201,43 @@ impl<'a> Renderer<'a> {
         })
     }
 
+    /// What a frame of `scene` with this renderer did: settings, plan counts, particle counts, times.
+    pub fn stats(
+        &self,
+        scene: &Scene,
+        ensembles: u32,
+        layers: u32,
+        st: SampleStats,
+        stages: StageTimes,
+        frame_ms: f64,
+    ) -> RenderStats {
+        let ps = &self.plan.stats;
+        let cam = &scene.camera;
+        RenderStats {
+            mode: self.plan.mode,
+            width: cam.width,
+            height: cam.height,
+            subpixel_level: self.view.level,
+            ensembles,
+            layers,
+            seed: self.seed,
+            particles: if self.plan.mode == Mode::Paper { scene.pbvr.particles } else { None },
+            cells_total: ps.cells_total,
+            cells_sampled: ps.cells_sampled,
+            cells_skipped: ps.cells_skipped,
+            cells_culled: ps.cells_culled,
+            cells_near_clipped: ps.cells_near_clipped,
+            candidates_expected: self.plan.expected_total,
+            candidates: st.candidates,
+            accepted: st.accepted,
+            drawn: st.drawn,
+            stages_ms: stages,
+            frame_ms,
+            candidates_per_s: st.candidates as f64 / (frame_ms * 1e-3).max(1e-9),
+            threads: rayon::current_num_threads(),
+        }
+    }
+
     /// A buffer of the right size for this frame.
     pub fn buffer(&self) -> Result<SplatBuffer> {
         SplatBuffer::new(self.view.width, self.view.height)
@@ -266,29 +303,6 @@ fn render_here(mesh: &Mesh, scene: &Scene) -> Result<(Picture, RenderStats)> {
         stages.resolve += ms(t);
     }
     let frame_ms = ms(t0);
-    let ps = &r.plan.stats;
-    let stats = RenderStats {
-        mode: r.plan.mode,
-        width: cam.width,
-        height: cam.height,
-        subpixel_level: r.view.level,
-        ensembles: ens,
-        layers: 1,
-        seed: r.seed,
-        particles: if r.plan.mode == Mode::Paper { scene.pbvr.particles } else { None },
-        cells_total: ps.cells_total,
-        cells_sampled: ps.cells_sampled,
-        cells_skipped: ps.cells_skipped,
-        cells_culled: ps.cells_culled,
-        cells_near_clipped: ps.cells_near_clipped,
-        candidates_expected: r.plan.expected_total,
-        candidates: st.candidates,
-        accepted: st.accepted,
-        drawn: st.drawn,
-        stages_ms: stages,
-        frame_ms,
-        candidates_per_s: st.candidates as f64 / (frame_ms * 1e-3).max(1e-9),
-        threads: rayon::current_num_threads(),
-    };
+    let stats = r.stats(scene, ens, 1, st, stages, frame_ms);
     Ok((pic, stats))
 }

@@ -86,30 +86,7 @@ pub fn render_layered(mesh: &Mesh, scene: &Scene) -> Result<(Picture, RenderStat
         stages.resolve += ms(t);
     }
     let frame_ms = ms(t0);
-    let ps = &r.plan.stats;
-    let stats = RenderStats {
-        mode: r.plan.mode,
-        width: cam.width,
-        height: cam.height,
-        subpixel_level: r.view.level,
-        ensembles: ens,
-        layers,
-        seed: r.seed,
-        particles: if r.plan.mode == Mode::Paper { scene.pbvr.particles } else { None },
-        cells_total: ps.cells_total,
-        cells_sampled: ps.cells_sampled,
-        cells_skipped: ps.cells_skipped,
-        cells_culled: ps.cells_culled,
-        cells_near_clipped: ps.cells_near_clipped,
-        candidates_expected: r.plan.expected_total,
-        candidates: st.candidates,
-        accepted: st.accepted,
-        drawn: st.drawn,
-        stages_ms: stages,
-        frame_ms,
-        candidates_per_s: st.candidates as f64 / (frame_ms * 1e-3).max(1e-9),
-        threads: rayon::current_num_threads(),
-    };
+    let stats = r.stats(scene, ens, layers, st, stages, frame_ms);
     Ok((pic, stats))
 }
 
