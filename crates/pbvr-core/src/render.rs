@@ -285,7 +285,7 @@ fn render_here(mesh: &Mesh, scene: &Scene) -> Result<(Picture, RenderStats)> {
     let t0 = Instant::now();
     let field = mesh.field(&scene.field)?;
     let r = Renderer::new(mesh, scene, &field)?;
-    let buffer = r.buffer()?;
+    let mut buffer = r.buffer()?;
     let mut stages = StageTimes { prepare: ms(t0), ..Default::default() };
     let cam = &scene.camera;
     let mut pic = Picture::filled(cam.width, cam.height, [0.0; 3]);
@@ -294,7 +294,7 @@ fn render_here(mesh: &Mesh, scene: &Scene) -> Result<(Picture, RenderStats)> {
     for e in 0..ens {
         let t = Instant::now();
         if e > 0 {
-            buffer.clear();
+            buffer.clear_streaming();
         }
         st = st + r.splat(e, &buffer);
         stages.sample_splat += ms(t);
