@@ -4,10 +4,12 @@
 //! mode against our own ray caster on a reduced rfa_small (PSNR rises with ensembles
 //! and clears a stated bound).
 
+mod common;
+use common::{block_with, flat_tf, mean_red, scene};
 use glam::DVec3;
 use pbvr_core::compare::{compare, Rgb8};
 use pbvr_core::gen::Block;
-use pbvr_core::mesh::{Field, Location, Mesh};
+use pbvr_core::mesh::Mesh;
 use pbvr_core::render::{render, RenderOptions};
 use pbvr_core::scene::camera::{Camera, Projection};
 use pbvr_core::scene::tf::TransferFunction;
@@ -17,30 +19,6 @@ use pbvr_core::{raycast, Picture};
 use std::path::Path;
 
 const SHARED: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared");
-
-fn block_with(b: Block, f: impl Fn([f64; 3]) -> f64) -> Mesh {
-    let m = b.build(&["linear"]).unwrap();
-    let vals: Vec<f64> = m.points.iter().map(|p| f(p.map(|c| c as f64))).collect();
-    Mesh::new(m.points, m.tets, vec![Field::from_f64("f", Location::Point, 1, &vals)]).unwrap()
-}
-
-fn scene(camera: Camera, tf: TransferFunction, pbvr: PbvrSettings) -> Scene {
-    Scene { mesh: "generated".into(), field: "f".into(), camera, background: [0.0; 3], transfer_function: tf, pbvr }
-}
-
-fn flat_tf(a: f64, ud: f64) -> TransferFunction {
-    TransferFunction::new([0.0, 1.0], vec![(0.0, [1.0; 3]), (1.0, [1.0; 3])], vec![(0.0, a), (1.0, a)], ud).unwrap()
-}
-
-fn mean_red(p: &Picture, x0: u32, y0: u32, n: u32) -> f64 {
-    let mut s = 0.0;
-    for y in y0..y0 + n {
-        for x in x0..x0 + n {
-            s += p.at(x, y)[0] as f64;
-        }
-    }
-    s / (n * n) as f64
-}
 
 /// As the one-layer slab test: coverage 1 − (1 − a)^(d/(cos θ · ud)) with K layers at
 /// opacity 1/k and k times the density. A layered subpixel's coverage lies in [0, 1] with

@@ -1,0 +1,38 @@
+//! Helpers shared by the render-level test files: generated slab meshes, scenes
+//! around a camera, flat transfer functions and window means of a picture.
+#![allow(dead_code)] // each test file uses its own subset
+
+use pbvr_core::gen::Block;
+use pbvr_core::mesh::{Field, Location, Mesh};
+use pbvr_core::scene::camera::Camera;
+use pbvr_core::scene::tf::TransferFunction;
+use pbvr_core::scene::{PbvrSettings, Scene};
+use pbvr_core::Picture;
+
+/// A block mesh whose field `f` is given by a function of the position.
+pub fn block_with(b: Block, f: impl Fn([f64; 3]) -> f64) -> Mesh {
+    let m = b.build(&["linear"]).unwrap();
+    let vals: Vec<f64> = m.points.iter().map(|p| f(p.map(|c| c as f64))).collect();
+    Mesh::new(m.points, m.tets, vec![Field::from_f64("f", Location::Point, 1, &vals)]).unwrap()
+}
+
+/// A scene of field `f` on a generated mesh, black background.
+pub fn scene(camera: Camera, tf: TransferFunction, pbvr: PbvrSettings) -> Scene {
+    Scene { mesh: "generated".into(), field: "f".into(), camera, background: [0.0; 3], transfer_function: tf, pbvr }
+}
+
+/// White, constant opacity `a` per `ud`.
+pub fn flat_tf(a: f64, ud: f64) -> TransferFunction {
+    TransferFunction::new([0.0, 1.0], vec![(0.0, [1.0; 3]), (1.0, [1.0; 3])], vec![(0.0, a), (1.0, a)], ud).unwrap()
+}
+
+/// Mean red channel over the `n × n` window at (`x0`, `y0`).
+pub fn mean_red(p: &Picture, x0: u32, y0: u32, n: u32) -> f64 {
+    let mut s = 0.0;
+    for y in y0..y0 + n {
+        for x in x0..x0 + n {
+            s += p.at(x, y)[0] as f64;
+        }
+    }
+    s / (n * n) as f64
+}
