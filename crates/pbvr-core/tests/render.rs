@@ -329,12 +329,13 @@ fn cached_plan_gives_the_fresh_picture_for_every_view() {
         let (mesh, s0) = gaussians(Some(mode), 1);
         let field = mesh.field("gaussians").unwrap();
         let cache = Renderer::plan_cache(&mesh, &s0, &field).unwrap();
-        // The second view is close and off-axis, so that some cells are off-screen.
+        // The second view is off-axis and narrow (camera outside the mesh, so the physical
+        // density stays bounded), so that some cells are off-screen.
         let close = Camera::new(
-            DVec3::new(0.8, -0.5, 0.4),
+            DVec3::new(2.6, -1.8, 1.4),
             DVec3::new(0.5, 0.5, 0.0),
             DVec3::Z,
-            Projection::Perspective { view_angle: 35.0 },
+            Projection::Perspective { view_angle: 20.0 },
             48,
             32,
         )
