@@ -3,7 +3,7 @@
 //! (paper mode), nearest-wins occlusion, and determinism.
 
 mod common;
-use common::{block_with, flat_tf, mean_red, scene};
+use common::{block_with, flat_tf, gaussians_scene, mean_red, scene};
 use glam::DVec3;
 use pbvr_core::gen::Block;
 use pbvr_core::mesh::{Field, Location, Mesh};
@@ -216,23 +216,6 @@ fn nearest_particle_wins() {
 }
 
 fn gaussians(mode: Option<Mode>, seed: u32) -> (Mesh, Scene) {
-    let mesh = Block::with_cells(3000).unwrap().build(&["gaussians"]).unwrap();
-    let tf = TransferFunction::new(
-        [0.0, 1.0],
-        vec![(0.0, [0.1, 0.2, 0.9]), (0.5, [0.9, 0.9, 0.9]), (1.0, [0.9, 0.1, 0.1])],
-        vec![(0.0, 0.0), (0.3, 0.05), (1.0, 0.5)],
-        0.1,
-    )
-    .unwrap();
-    let cam = Camera::new(
-        DVec3::new(3.0, -2.0, 2.0),
-        DVec3::ZERO,
-        DVec3::Z,
-        Projection::Perspective { view_angle: 35.0 },
-        48,
-        32,
-    )
-    .unwrap();
     let pb = PbvrSettings {
         particles: Some(200_000),
         mode,
@@ -242,9 +225,7 @@ fn gaussians(mode: Option<Mode>, seed: u32) -> (Mesh, Scene) {
         depth_enhancement: seed == 7,
         ..Default::default()
     };
-    let mut s = scene(cam, tf, pb);
-    s.field = "gaussians".into();
-    (mesh, s)
+    gaussians_scene(pb)
 }
 
 #[test]

@@ -5,14 +5,13 @@
 //! and clears a stated bound).
 
 mod common;
-use common::{block_with, flat_tf, mean_red, scene};
+use common::{block_with, flat_tf, gaussians_scene, mean_red, scene};
 use glam::DVec3;
 use pbvr_core::compare::{compare, Rgb8};
 use pbvr_core::gen::Block;
 use pbvr_core::mesh::Mesh;
 use pbvr_core::render::{render, RenderOptions};
 use pbvr_core::scene::camera::{Camera, Projection};
-use pbvr_core::scene::tf::TransferFunction;
 use pbvr_core::scene::{Mode, PbvrSettings, Scene};
 use pbvr_core::superimpose::{density_factor, render_layered, REMAINDER};
 use pbvr_core::{raycast, Picture};
@@ -62,23 +61,6 @@ fn layered_slab_coverage_matches_the_integral() {
 }
 
 fn gaussians(mode: Mode, layers: u32, depth_enhancement: bool) -> (Mesh, Scene) {
-    let mesh = Block::with_cells(3000).unwrap().build(&["gaussians"]).unwrap();
-    let tf = TransferFunction::new(
-        [0.0, 1.0],
-        vec![(0.0, [0.1, 0.2, 0.9]), (0.5, [0.9, 0.9, 0.9]), (1.0, [0.9, 0.1, 0.1])],
-        vec![(0.0, 0.0), (0.3, 0.05), (1.0, 0.5)],
-        0.1,
-    )
-    .unwrap();
-    let cam = Camera::new(
-        DVec3::new(3.0, -2.0, 2.0),
-        DVec3::ZERO,
-        DVec3::Z,
-        Projection::Perspective { view_angle: 35.0 },
-        48,
-        32,
-    )
-    .unwrap();
     let pb = PbvrSettings {
         particles: Some(100_000),
         mode: Some(mode),
@@ -87,8 +69,7 @@ fn gaussians(mode: Mode, layers: u32, depth_enhancement: bool) -> (Mesh, Scene) 
         depth_enhancement,
         ..Default::default()
     };
-    let mut s = scene(cam, tf, pb);
-    s.field = "gaussians".into();
+    let (mesh, mut s) = gaussians_scene(pb);
     s.background = [0.1, 0.05, 0.0];
     (mesh, s)
 }

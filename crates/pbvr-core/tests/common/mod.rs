@@ -2,9 +2,10 @@
 //! around a camera, flat transfer functions and window means of a picture.
 #![allow(dead_code)] // each test file uses its own subset
 
+use glam::DVec3;
 use pbvr_core::gen::Block;
 use pbvr_core::mesh::{Field, Location, Mesh};
-use pbvr_core::scene::camera::Camera;
+use pbvr_core::scene::camera::{Camera, Projection};
 use pbvr_core::scene::tf::TransferFunction;
 use pbvr_core::scene::{PbvrSettings, Scene};
 use pbvr_core::Picture;
@@ -35,4 +36,29 @@ pub fn mean_red(p: &Picture, x0: u32, y0: u32, n: u32) -> f64 {
         }
     }
     s / (n * n) as f64
+}
+
+/// A small generated block with the `gaussians` field, a three-colour transfer function and a
+/// perspective 48 × 32 camera, drawn with the knobs `pbvr`.
+pub fn gaussians_scene(pbvr: PbvrSettings) -> (Mesh, Scene) {
+    let mesh = Block::with_cells(3000).unwrap().build(&["gaussians"]).unwrap();
+    let tf = TransferFunction::new(
+        [0.0, 1.0],
+        vec![(0.0, [0.1, 0.2, 0.9]), (0.5, [0.9, 0.9, 0.9]), (1.0, [0.9, 0.1, 0.1])],
+        vec![(0.0, 0.0), (0.3, 0.05), (1.0, 0.5)],
+        0.1,
+    )
+    .unwrap();
+    let cam = Camera::new(
+        DVec3::new(3.0, -2.0, 2.0),
+        DVec3::ZERO,
+        DVec3::Z,
+        Projection::Perspective { view_angle: 35.0 },
+        48,
+        32,
+    )
+    .unwrap();
+    let mut s = scene(cam, tf, pbvr);
+    s.field = "gaussians".into();
+    (mesh, s)
 }
