@@ -6,6 +6,7 @@
 //! Depth enhancement uses each subpixel's nearest depth for ζ (as the plain
 //! resolve) and blends the subpixel's composite towards the background by it.
 
+use super::{depth_range, zeta_blend};
 use crate::prepare::Lut;
 use crate::splat::layers::LayerBuffer;
 use crate::splat::{unpack, EMPTY};
@@ -64,29 +65,16 @@ pub fn resolve_layers_into(
     let nearest = |x: usize, y: usize| buffer.slots(x as u32, y as u32).next().unwrap_or(EMPTY);
     acc.par_chunks_mut(w).enumerate().for_each(|(py, row)| {
         for (px, out) in row.iter_mut().enumerate() {
-            let (mut zmin, mut zmax) = (f32::INFINITY, 0.0f32);
-            if depth_enhancement {
-                for sy in 0..l {
-                    for sx in 0..l {
-                        let key = nearest(px * l + sx, py * l + sy);
-                        if key != EMPTY {
-                            let z = unpack(key).0;
-                            zmin = zmin.min(z);
-                            zmax = zmax.max(z);
-                        }
-                    }
-                }
-            }
+            let (zmin, zmax) = if depth_enhancement { depth_range(l, px, py, nearest) } else { (f32::INFINITY, 0.0) };
             let mut sum = [0.0f32; 3];
             for sy in 0..l {
                 for sx in 0..l {
                     let (x, y) = ((px * l + sx) as u32, (py * l + sy) as u32);
                     let mut c = composite(buffer.slots(x, y), k, beta, colors, background);
-                    if depth_enhancement && zmax > zmin {
+                    if depth_enhancement {
                         let key = nearest(x as usize, y as usize);
                         if key != EMPTY {
-                            let zeta = (zmax - unpack(key).0) / (zmax - zmin);
-                            c = std::array::from_fn(|i| zeta * c[i] + (1.0 - zeta) * background[i]);
+                            c = zeta_blend(c, unpack(key).0, zmin, zmax, background);
                         }
                     }
                     for i in 0..3 {

@@ -13,6 +13,35 @@ use crate::prepare::Lut;
 use crate::splat::{unpack, SplatBuffer, EMPTY};
 use rayon::prelude::*;
 
+/// (z_min, z_max) over the occupied subpixels of pixel (`px`, `py`) at level `l`, reading each
+/// subpixel's nearest key with `nearest(x, y)`; (∞, 0) when all are empty.
+pub fn depth_range(l: usize, px: usize, py: usize, nearest: impl Fn(usize, usize) -> u64) -> (f32, f32) {
+    let (mut zmin, mut zmax) = (f32::INFINITY, 0.0f32);
+    for sy in 0..l {
+        for sx in 0..l {
+            let k = nearest(px * l + sx, py * l + sy);
+            if k != EMPTY {
+                let z = unpack(k).0;
+                zmin = zmin.min(z);
+                zmax = zmax.max(z);
+            }
+        }
+    }
+    (zmin, zmax)
+}
+
+/// Depth enhancement: `c` blended towards the background by ζ = (z_max − z)/(z_max − z_min)
+/// (unchanged when the pixel's depths are all equal).
+#[inline]
+pub fn zeta_blend(c: [f32; 3], z: f32, zmin: f32, zmax: f32, background: [f32; 3]) -> [f32; 3] {
+    if zmax > zmin {
+        let zeta = (zmax - z) / (zmax - zmin);
+        std::array::from_fn(|i| zeta * c[i] + (1.0 - zeta) * background[i])
+    } else {
+        c
+    }
+}
+
 /// Resolves `buffer` (subpixel level `level`) and adds `weight` × the result into
 /// `acc` (row-major, W × H).
 pub fn resolve_into(
@@ -29,19 +58,11 @@ pub fn resolve_into(
     let norm = weight / (l * l) as f32;
     acc.par_chunks_mut(w).enumerate().for_each(|(py, row)| {
         for (px, out) in row.iter_mut().enumerate() {
-            let (mut zmin, mut zmax) = (f32::INFINITY, 0.0f32);
-            if depth_enhancement {
-                for sy in 0..l {
-                    for sx in 0..l {
-                        let k = buffer.get((px * l + sx) as u32, (py * l + sy) as u32);
-                        if k != EMPTY {
-                            let z = unpack(k).0;
-                            zmin = zmin.min(z);
-                            zmax = zmax.max(z);
-                        }
-                    }
-                }
-            }
+            let (zmin, zmax) = if depth_enhancement {
+                depth_range(l, px, py, |x, y| buffer.get(x as u32, y as u32))
+            } else {
+                (f32::INFINITY, 0.0)
+            };
             let mut sum = [0.0f32; 3];
             for sy in 0..l {
                 for sx in 0..l {
@@ -51,9 +72,8 @@ pub fn resolve_into(
                     } else {
                         let (z, s) = unpack(k);
                         let c = colors.eval(s);
-                        if depth_enhancement && zmax > zmin {
-                            let zeta = (zmax - z) / (zmax - zmin);
-                            std::array::from_fn(|i| zeta * c[i] + (1.0 - zeta) * background[i])
+                        if depth_enhancement {
+                            zeta_blend(c, z, zmin, zmax, background)
                         } else {
                             c
                         }
