@@ -39,6 +39,11 @@ const TILE: usize = 8;
 /// Transmittance below which a ray stops (the rest adds at most this much).
 pub const EARLY_TERMINATION: f64 = 1e-4;
 
+/// Relative slack below the last exit distance within which the next entering
+/// boundary face is still taken (see `Tracer::next_entry`): far above the
+/// rounding of t (~1e-15 relative), far below any real gap between faces.
+const REENTRY_SLACK: f64 = 1e-9;
+
 /// Knobs of the reference renderer.
 #[derive(Clone, Debug)]
 pub struct Options {
@@ -295,11 +300,15 @@ impl Tracer<'_> {
     }
 
     /// The nearest boundary face the ray enters at t ≥ `t_min` (not one it
-    /// entered before): (t, face, scalar there).
+    /// entered before): (t, face, scalar there). Faces up to [`REENTRY_SLACK`]
+    /// (relative) before `t_min` count, their t clamped to `t_min`: a face
+    /// coincident with the one just left (a seam with duplicated points) is
+    /// entered at the exit t, which rounding may put a few ulps before it.
     #[inline(never)]
     fn next_entry(&self, o: DVec3, d: DVec3, t_min: f64, sc: &mut Scratch) -> Option<(f64, u32, f64)> {
         let entered = &sc.entered;
-        let (t, item) = self.bvh.first_hit(o.to_array(), d.to_array(), t_min, &mut sc.stack, |item| {
+        let t_lo = t_min - REENTRY_SLACK * t_min.abs();
+        let (t, item) = self.bvh.first_hit(o.to_array(), d.to_array(), t_lo, &mut sc.stack, |item| {
             let f = self.topo.boundary[item as usize];
             let v = self.mesh.tets[(f >> 2) as usize];
             let [a, b, c] = FACES[(f & 3) as usize].map(|i| self.rel(v[i], o));
@@ -319,7 +328,7 @@ impl Tracer<'_> {
         let [a, b, c] = vs.map(|i| self.rel(i, o));
         let (wab, wbc, wca) = (side(d, a, b), side(d, b, c), side(d, c, a));
         let s = wab + wbc + wca;
-        Some((t, f, self.scalar(tet, vs, [wbc / s, wca / s, wab / s])))
+        Some((t.max(t_min), f, self.scalar(tet, vs, [wbc / s, wca / s, wab / s])))
     }
 
     /// Walks from an entering hit to the boundary face where the ray leaves,

@@ -277,3 +277,45 @@ fn colour_ramp_across_many_cells_is_closed_form() {
     }
     assert!(checked > 50, "{checked}");
 }
+
+/// Two blocks touching along the plane z = 0.5 with their own copies of the
+/// points there (a seam, as post.vtk's duplicated points at y = 0): a ray that
+/// leaves the first through a boundary face enters the second at the same t,
+/// which rounding may put just below the exit t. No part of the integral may be lost.
+#[test]
+fn coincident_boundary_faces_at_a_seam_lose_nothing() {
+    let a = const_block([5, 4, 1], [-3.0, -3.0, 0.0], [3.0, 3.0, 0.5]);
+    let b = const_block([3, 5, 2], [-3.0, -3.0, 0.5], [3.0, 3.0, 1.3]);
+    let mesh = union(&[a, b]);
+    let persp =
+        r#"{"position": [0.37, -0.21, 4.1], "focal_point": [0.1, 0.3, 0], "view_up": [0, 1, 0], "view_angle": 50}"#;
+    let (w, h) = (60, 40);
+    let sc = scene(persp, w, h, BG, CONST_TF);
+    let (pic, st) = render(&mesh, &sc).unwrap();
+    assert_eq!(st.step_cap_hits, 0);
+    let (mut checked, mut bad) = (0, Vec::new());
+    for j in 0..h {
+        for i in 0..w {
+            let (o, d) = sc.camera.ray(i as f64 + 0.5, j as f64 + 0.5);
+            let inside = |z: f64| {
+                let p = o + d * ((z - o.z) / d.z);
+                p.x.abs() < 2.99 && p.y.abs() < 2.99
+            };
+            if !(inside(0.0) && inside(1.3)) {
+                continue;
+            }
+            let want = slab_color(1.3 / d.z.abs());
+            if !close(pic.at(i, j), want, 1e-6) {
+                bad.push((i, j, pic.at(i, j), want));
+            }
+            checked += 1;
+        }
+    }
+    assert!(
+        bad.is_empty(),
+        "{} of {checked} rays lose part of the slab, e.g. {:?}",
+        bad.len(),
+        &bad[..bad.len().min(3)]
+    );
+    assert!(checked > 1000, "{checked}");
+}
