@@ -30,3 +30,33 @@ fn rfa_small_matches_the_vtk_reference() {
     assert!(m.psnr >= 45.0, "PSNR {:.2} dB < 45 dB: {}", m.psnr, m.to_json());
     assert!(m.ssim > 0.99, "{}", m.to_json());
 }
+
+/// can.vtu: 4800 crushed hexahedra whose split tetrahedra fold over their
+/// neighbours (161 interior faces with both tetrahedra on the same side). The
+/// walk used to ping-pong between folded cells up to the step cap (182 rays
+/// failed, 26.8 M fallbacks for 3038 rays); now it stops at each fold and the
+/// ray goes on at the next boundary entry.
+#[test]
+fn folded_crushed_cells_of_can_do_not_loop() {
+    let dir = shared();
+    let mesh_path = dir.join("datasets/classic/vtk-data/can.vtu");
+    assert!(mesh_path.is_file(), "missing {}", mesh_path.display());
+    let text = format!(
+        r#"{{"mesh": "{}", "field": "DISPL_magnitude",
+        "camera": {{"position": [20, -15, 5], "focal_point": [-3, 1, -16], "view_up": [0, 0, 1], "view_angle": 30}},
+        "image": {{"width": 240, "height": 160, "background": [0, 0, 0]}},
+        "transfer_function": {{"range": [2.4, 18.6], "colormap": "Jet",
+            "opacity_points": [2.4, 0.05, 10, 0.3, 18.6, 0.9], "unit_distance": 0.5}}}}"#,
+        mesh_path.display()
+    );
+    let scene = Scene::parse(&text, &dir).expect("scene");
+    let mesh = io::load(&scene.mesh).expect("mesh").mesh;
+    let opts = raycast::Options { step_cap: 20_000, ..Default::default() };
+    let (_, st) = raycast::render_with(&mesh, &scene, &opts, &|_| {}).expect("render");
+    eprintln!("can: {st:?}");
+    assert!(st.rays_hit > 2000, "{st:?}");
+    assert_eq!(st.step_cap_hits, 0, "{st:?}");
+    assert!(st.folds > 0 && st.folds <= st.fallbacks, "{st:?}");
+    assert!(st.fallbacks < 1000, "{st:?}");
+    assert!(st.steps < 100 * st.rays_hit, "{st:?}");
+}

@@ -142,7 +142,7 @@ fn raycast_and_report(mesh: &Mesh, scene: &Scene, threads: Option<usize>, output
         println!("{v}");
     } else {
         println!(
-            "{}: {}x{} ray cast, {} tetrahedra, {} rays hit, {} tet steps, {} pieces, {} fallbacks, {} step-cap failures; {:.1} ms",
+            "{}: {}x{} ray cast, {} tetrahedra, {} rays hit, {} tet steps, {} pieces, {} fallbacks, {} folds, {} step-cap failures; {:.1} ms",
             output.display(),
             stats.width,
             stats.height,
@@ -151,6 +151,7 @@ fn raycast_and_report(mesh: &Mesh, scene: &Scene, threads: Option<usize>, output
             stats.steps,
             stats.pieces,
             stats.fallbacks,
+            stats.folds,
             stats.step_cap_hits,
             frame_ms
         );

@@ -87,6 +87,10 @@ pub struct RaycastStats {
     pub pieces: u64,
     /// Exit faces chosen by the fallback (no face passed the sign test: rounding at an edge or vertex).
     pub fallbacks: u64,
+    /// Walks cut short at a fold (a face crossed into a tetrahedron lying on the
+    /// same side of it: inverted or overlapping cells, e.g. crushed hexahedra)
+    /// or at a revisit after fallbacks; the ray resumes at the next boundary entry.
+    pub folds: u64,
     /// Rays stopped by the step cap (failures).
     pub step_cap_hits: u64,
     /// Rays stopped by early termination.
@@ -104,6 +108,7 @@ impl RaycastStats {
         self.steps += o.steps;
         self.pieces += o.pieces;
         self.fallbacks += o.fallbacks;
+        self.folds += o.folds;
         self.step_cap_hits += o.step_cap_hits;
         self.early_terminated += o.early_terminated;
     }
@@ -244,6 +249,8 @@ pub fn render_with(
 struct Scratch {
     stack: Vec<(u32, f64)>,
     entered: Vec<u32>,
+    /// Tetrahedra left by a fallback exit in the current walk (revisit check).
+    fell: Vec<u32>,
 }
 
 struct Tracer<'a> {
@@ -290,7 +297,7 @@ impl Tracer<'_> {
             if sc.entered.len() == 1 {
                 st.rays_hit += 1;
             }
-            match self.walk(o, d, (t_hit, face, s_hit), &mut steps, &mut acc, st) {
+            match self.walk(o, d, (t_hit, face, s_hit), &mut steps, &mut acc, &mut sc.fell, st) {
                 Some(t_exit) => t_done = t_exit,
                 None => break,
             }
@@ -334,7 +341,16 @@ impl Tracer<'_> {
     /// Walks from an entering hit to the boundary face where the ray leaves,
     /// compositing; returns the exit distance, or `None` when the ray is done
     /// (early termination or the step cap).
+    ///
+    /// Folded meshes (a tetrahedron on the same side of a shared face as its
+    /// neighbour: inverted or overlapping cells) break the walk: the ray leaves
+    /// the neighbour through the very face it came in by, no other face passes
+    /// the exit test, and fallback exits would ping-pong between the cells up to
+    /// the step cap. Such a walk stops at the fold (counted in `folds`) and the
+    /// ray goes on at the next boundary entry; so does a walk that takes a
+    /// fallback exit out of a tetrahedron it already left by one (a cycle).
     #[inline(never)]
+    #[allow(clippy::too_many_arguments)]
     fn walk(
         &self,
         o: DVec3,
@@ -342,9 +358,11 @@ impl Tracer<'_> {
         (t_hit, face, s_hit): (f64, u32, f64),
         steps: &mut usize,
         acc: &mut Accum,
+        fell: &mut Vec<u32>,
         st: &mut RaycastStats,
     ) -> Option<f64> {
         st.entries += 1;
+        fell.clear();
         let (mut tet, mut k_in) = ((face >> 2) as usize, (face & 3) as usize);
         let (mut t_in, mut s_in) = (t_hit, s_hit);
         loop {
@@ -383,6 +401,16 @@ impl Tracer<'_> {
             }
             if !found {
                 st.fallbacks += 1;
+                // The entry face itself is an exit: this tetrahedron lies on the
+                // same side of it as the one the ray came from (a fold).
+                let [a, b, c] = FACES[k_in];
+                let (x, y, z) = (e[a][b], e[b][c], e[c][a]);
+                let folded = x >= 0.0 && y >= 0.0 && z >= 0.0 && x + y + z > 0.0;
+                if folded || fell.contains(&(tet as u32)) {
+                    st.folds += 1;
+                    return Some(t_in);
+                }
+                fell.push(tet as u32);
             }
             let [a, b, c] = FACES[best];
             let (x, y, z) = (e[b][c].max(0.0), e[c][a].max(0.0), e[a][b].max(0.0));
