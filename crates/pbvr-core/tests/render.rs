@@ -3,7 +3,7 @@
 //! (paper mode), nearest-wins occlusion, and determinism.
 
 mod common;
-use common::{block_with, flat_tf, gaussians_scene, mean_red, scene};
+use common::{block_with, flat_tf, gaussians_scene, mean_red, scene, slab_coverage};
 use glam::DVec3;
 use pbvr_core::gen::Block;
 use pbvr_core::mesh::{Field, Location, Mesh};
@@ -31,17 +31,7 @@ fn physical_slab_coverage_matches_the_integral() {
             for (x0, y0) in [(0, 0), (w - win, 0), (0, h - win), (w - win, h - win), (w / 2 - win / 2, h / 2 - win / 2)]
             {
                 // Expected: mean over the window's subpixel centres of 1 − (1 − a)^(d / (cos θ · ud)).
-                let mut expect = 0.0;
-                let n = win * level;
-                for sy in 0..n {
-                    for sx in 0..n {
-                        let px = x0 as f64 + (sx as f64 + 0.5) / level as f64;
-                        let py = y0 as f64 + (sy as f64 + 0.5) / level as f64;
-                        let cos = -cam.ray(px, py).1.z;
-                        expect += 1.0 - (1.0 - a).powf(d / (cos * ud));
-                    }
-                }
-                expect /= (n * n) as f64;
+                let (expect, n) = (slab_coverage(&cam, (x0, y0, win), level, a, d, ud), win * level);
                 let got = mean_red(&pic, x0, y0, win);
                 // Subpixels are (nearly) independent Bernoulli trials: 4.5 σ plus 0.003 for f32/table rounding.
                 let m = (n * n * ensembles) as f64;

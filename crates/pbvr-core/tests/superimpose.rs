@@ -5,7 +5,7 @@
 //! and clears a stated bound).
 
 mod common;
-use common::{block_with, flat_tf, gaussians_scene, mean_red, scene};
+use common::{block_with, flat_tf, gaussians_scene, mean_red, scene, slab_coverage};
 use glam::DVec3;
 use pbvr_core::compare::{compare, Rgb8};
 use pbvr_core::gen::Block;
@@ -37,16 +37,7 @@ fn layered_slab_coverage_matches_the_integral() {
             let (pic, st) = render(&mesh, &scene(cam, flat_tf(a, ud), pb), &RenderOptions::default()).unwrap();
             assert_eq!((st.mode, st.layers), (Mode::Physical, layers));
             for (x0, y0) in [(0, 0), (w - win, h - win), (w / 2 - win / 2, h / 2 - win / 2)] {
-                let (mut expect, n) = (0.0, win * level);
-                for sy in 0..n {
-                    for sx in 0..n {
-                        let px = x0 as f64 + (sx as f64 + 0.5) / level as f64;
-                        let py = y0 as f64 + (sy as f64 + 0.5) / level as f64;
-                        let cos = -cam.ray(px, py).1.z;
-                        expect += 1.0 - (1.0 - a).powf(d / (cos * ud));
-                    }
-                }
-                expect /= (n * n) as f64;
+                let (expect, n) = (slab_coverage(&cam, (x0, y0, win), level, a, d, ud), win * level);
                 let got = mean_red(&pic, x0, y0, win);
                 let m = (n * n * ensembles) as f64;
                 let tol = 4.5 * (expect * (1.0 - expect) / m).sqrt() + 0.003 + REMAINDER;

@@ -62,3 +62,20 @@ pub fn gaussians_scene(pbvr: PbvrSettings) -> (Mesh, Scene) {
     s.field = "gaussians".into();
     (mesh, s)
 }
+
+/// The closed-form coverage of a homogeneous slab (thickness `d`, opacity `a` per `ud`, normal to
+/// z) averaged over the subpixel centres of the `win × win` pixel window at (`x0`, `y0`), level
+/// `level`: 1 − (1 − a)^(d / (cos θ · ud)) per subpixel ray.
+pub fn slab_coverage(cam: &Camera, (x0, y0, win): (u32, u32, u32), level: u32, a: f64, d: f64, ud: f64) -> f64 {
+    let n = win * level;
+    let mut expect = 0.0;
+    for sy in 0..n {
+        for sx in 0..n {
+            let px = x0 as f64 + (sx as f64 + 0.5) / level as f64;
+            let py = y0 as f64 + (sy as f64 + 0.5) / level as f64;
+            let cos = -cam.ray(px, py).1.z;
+            expect += 1.0 - (1.0 - a).powf(d / (cos * ud));
+        }
+    }
+    expect / (n * n) as f64
+}
