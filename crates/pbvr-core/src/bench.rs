@@ -83,8 +83,15 @@ pub struct Roofline {
 /// into `buffer` with `kind`, and generating its candidates without splatting.
 pub fn roofline(r: &Prepared, buffer: &SplatBuffer, kind: SplatKind, count: u64) -> Roofline {
     let offsets = r.plan.offsets(r.seed, 0);
-    let sampler =
-        Sampler { mesh: r.mesh, scalars: r.scalars, view: &r.view, weight: r.weight, seed: r.seed, hooks: None };
+    let sampler = Sampler {
+        mesh: r.mesh,
+        scalars: r.scalars,
+        view: &r.view,
+        weight: r.weight,
+        seed: r.seed,
+        hooks: None,
+        strata: true,
+    };
     // The frame's particles, in generation order, generated once outside the timing.
     let kept = Mutex::new(Vec::with_capacity(ROOFLINE_CHUNK));
     sampler.sample_into(&r.plan, &offsets, 0, &|| Recorder { out: &kept, scratch: Vec::new() }, &|rec: Recorder| {

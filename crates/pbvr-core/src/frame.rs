@@ -209,7 +209,7 @@ impl<B: Backend> Frame<B> {
         let stats = self.with_frame(mesh, scene, control, |frame, backend, ensembles| {
             let mut stages = StageTimes { prepare: ms(t0), ..Default::default() };
             let mut allocations = FrameAllocs { prepare: control.allocations() - a0, ..Default::default() };
-            let (mut candidates, mut accepted, mut drawn, mut culled) = (0, 0, 0, 0);
+            let (mut candidates, mut accepted, mut drawn, mut culled, mut off_screen) = (0, 0, 0, 0, 0);
             let (draws, weight) = match only {
                 Some((e, w)) => (e..e + 1, w),
                 None => (0..ensembles, 1.0 / ensembles as f32),
@@ -224,6 +224,7 @@ impl<B: Backend> Frame<B> {
                 accepted += d.sample.accepted;
                 drawn += d.sample.drawn;
                 culled += d.sample.culled;
+                off_screen += d.sample.off_screen;
                 stages.count_prefix += d.count_ms;
                 stages.generate_splat += d.generate_splat_ms;
                 stages.resolve += d.resolve_ms;
@@ -261,6 +262,7 @@ impl<B: Backend> Frame<B> {
                 },
                 candidates,
                 candidates_culled: culled,
+                candidates_off_screen: off_screen,
                 accepted,
                 drawn,
                 stages_ms: stages,

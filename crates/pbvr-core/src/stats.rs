@@ -81,6 +81,9 @@ pub struct RenderStats {
     pub candidates: u64,
     /// Candidates not generated because occlusion culling found their cell hidden, all ensembles.
     pub candidates_culled: u64,
+    /// Candidates not generated because their part of a deep entry lay off screen (the
+    /// sampler's lazy frustum clipping, see `sample::strata`), all ensembles.
+    pub candidates_off_screen: u64,
     /// Candidates accepted, all ensembles.
     pub accepted: u64,
     /// Accepted particles splatted on screen, all ensembles.

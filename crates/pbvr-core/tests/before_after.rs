@@ -5,7 +5,10 @@
 //! --size 120x80 --mode M [--layers 4] [--depth-enhancement [--ensembles 2]]`). The only
 //! allowed difference is where the integer stochastic rounding of a cell's count (kernels'
 //! fixed-point fraction against a full 32-bit hash word) decides differently from the old
-//! f64 comparison against a 24-bit uniform: at most 0.1 % of the pixels.
+//! f64 comparison against a 24-bit uniform: at most 0.1 % of the pixels. Physical mode's deep
+//! entries are drawn whole here (`with_strata(false)`, the draw of before and of the GPU); their
+//! stratified draw, the default since, is the same density and is checked statistically against
+//! it and against the ray caster in `tests/inside.rs`.
 
 use pbvr_core::backend::{CpuBackend, SplatKind};
 use pbvr_core::{Camera, Frame, Mesh, Mode, Scene};
@@ -70,7 +73,7 @@ fn pictures_are_those_of_the_code_before() {
         let kinds: &[SplatKind] =
             if case.layers == 1 { &[SplatKind::Atomic, SplatKind::Binned] } else { &[SplatKind::Atomic] };
         for &kind in kinds {
-            let (pic, _) = Frame::new(CpuBackend::new(kind)).render(mesh, &scene).unwrap();
+            let (pic, _) = Frame::new(CpuBackend::new(kind).with_strata(false)).render(mesh, &scene).unwrap();
             let got = pic.to_rgb8();
             assert_eq!(got.len(), want.as_raw().len());
             let differ = got.chunks(3).zip(want.as_raw().chunks(3)).filter(|(a, b)| a != b).count();

@@ -83,10 +83,18 @@ fn inside_view_agrees_with_the_ray_caster() {
     let (pic, st) = render(&mesh, &scene, &RenderOptions::default()).unwrap();
     assert!(st.cells_split > 0 && st.candidates_clipped > 0.0, "cells across the frustum are split: {st:?}");
     let (reference, _) = pbvr_core::raycast::render(&mesh, &scene).unwrap();
+    windows_agree(&pic, &reference, level, ensembles, 1.0, "particles vs ray caster");
+}
+
+/// Per 10 × 10 window, the mean of each channel of `a` lies within 4.5 σ of `b`'s plus 0.01 for
+/// the tables and the ray caster's one ray per pixel centre, σ being the particle noise of a
+/// window of `a` (each subpixel a Bernoulli draw of variance ≤ 1/4) times `noise` (√2 when `b`
+/// is a particle picture too).
+fn windows_agree(a: &pbvr_core::Picture, b: &pbvr_core::Picture, level: u32, ensembles: u32, noise: f64, what: &str) {
     let win = 10u32;
-    let sigma = 0.5 / ((win * win * level * level * ensembles) as f64).sqrt();
-    for y0 in (0..30).step_by(win as usize) {
-        for x0 in (0..40).step_by(win as usize) {
+    let sigma = noise * 0.5 / ((win * win * level * level * ensembles) as f64).sqrt();
+    for y0 in (0..a.height - win + 1).step_by(win as usize) {
+        for x0 in (0..a.width - win + 1).step_by(win as usize) {
             for c in 0..3 {
                 let mean = |p: &pbvr_core::Picture| {
                     let mut s = 0.0;
@@ -97,13 +105,75 @@ fn inside_view_agrees_with_the_ray_caster() {
                     }
                     s / (win * win) as f64
                 };
-                let (got, want) = (mean(&pic), mean(&reference));
+                let (got, want) = (mean(a), mean(b));
                 assert!(
                     (got - want).abs() < 4.5 * sigma + 0.01,
-                    "window ({x0},{y0}) channel {c}: particles {got:.4}, ray caster {want:.4}"
+                    "{what}: window ({x0},{y0}) channel {c}: {got:.4} vs {want:.4}"
                 );
             }
         }
+    }
+}
+
+/// An opaque view (0.95 per unit distance 0.1 over the whole range: the block is 60 unit
+/// distances deep) of a coarse block's face, close up, so that a few cells fill the view: they
+/// are many candidates deep, so they are drawn as stratified bisection trees whose hidden parts
+/// are skipped — far fewer candidates than drawing each cell whole — while the picture still
+/// agrees with the exact ray caster (and with the whole-cell draw).
+#[test]
+fn opaque_view_of_deep_cells_agrees_with_the_ray_caster() {
+    let (level, ensembles) = (3u32, 16u32);
+    let mesh = block_with(Block { dims: [4, 4, 4], lo: [-1.0; 3], hi: [1.0; 3] }, |p| 0.5 + 0.3 * p[0] + 0.15 * p[2]);
+    let tf = TransferFunction::new(
+        [0.0, 1.0],
+        vec![(0.0, [0.1, 0.2, 0.9]), (0.5, [0.9, 0.9, 0.9]), (1.0, [0.9, 0.1, 0.1])],
+        vec![(0.0, 0.95), (1.0, 0.95)],
+        0.1,
+    )
+    .unwrap();
+    let cam = Camera::new(
+        DVec3::new(0.1, -1.6, 0.15),
+        DVec3::new(0.2, 0.0, 0.1),
+        DVec3::Z,
+        Projection::Perspective { view_angle: 35.0 },
+        40,
+        30,
+    )
+    .unwrap();
+    let pb =
+        PbvrSettings { subpixel_level: level, ensembles, seed: 4, mode: Some(Mode::Physical), ..Default::default() };
+    let scene = scene(cam, tf, pb);
+    let (pic, st) = Frame::new(CpuBackend::default()).render(&mesh, &scene).unwrap();
+    let (whole, st_whole) = Frame::new(CpuBackend::default().with_strata(false)).render(&mesh, &scene).unwrap();
+    assert!(
+        st.candidates * 4 < st_whole.candidates,
+        "the trees skip the hidden parts of deep cells: {} candidates vs {} drawing cells whole",
+        st.candidates,
+        st_whole.candidates
+    );
+    let (reference, _) = pbvr_core::raycast::render(&mesh, &scene).unwrap();
+    windows_agree(&pic, &reference, level, ensembles, 1.0, "stratified vs ray caster");
+    windows_agree(&whole, &reference, level, ensembles, 1.0, "whole cells vs ray caster");
+    windows_agree(&pic, &whole, level, ensembles, 2f64.sqrt(), "stratified vs whole cells");
+}
+
+/// On the shared scenes in physical mode (reduced size), drawing deep entries as stratified
+/// trees changes the picture only by noise of the same density: window means agree with the
+/// whole-entry draw (the GPU's) within the noise of two particle pictures.
+#[test]
+fn stratified_draw_matches_the_whole_draw_on_the_shared_scenes() {
+    let shared = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/scenes");
+    for name in ["rfa.json", "fighter.json"] {
+        let mut scene = Scene::load(&shared.join(name)).expect("shared scene");
+        let c = scene.camera;
+        scene.camera = Camera::new(c.position, c.focal_point, c.view_up, c.projection, 120, 80).unwrap();
+        scene.pbvr.mode = Some(Mode::Physical);
+        scene.pbvr.ensembles = 8;
+        let level = scene.pbvr.subpixel_level;
+        let mesh = pbvr_core::load(scene.mesh_path().unwrap()).unwrap().mesh;
+        let (a, _) = Frame::new(CpuBackend::default()).render(&mesh, &scene).unwrap();
+        let (b, _) = Frame::new(CpuBackend::default().with_strata(false)).render(&mesh, &scene).unwrap();
+        windows_agree(&a, &b, level, 8, 2f64.sqrt(), name);
     }
 }
 
@@ -140,7 +210,11 @@ fn occlusion_culling_changes_no_picture() {
                 let what = format!("{position} a={opacity} {mode:?} K={layers} {kind:?}");
                 assert_eq!(st_off.candidates_culled, 0, "{what}");
                 assert!(on.pixels == off.pixels, "{what}: culling changed the picture");
-                assert_eq!(st_on.candidates + st_on.candidates_culled, st_off.candidates, "{what}");
+                // Every candidate is generated, culled, or (deep entries) skipped off screen once;
+                // culling can only move candidates from generated to culled.
+                let all = |s: &pbvr_core::RenderStats| s.candidates + s.candidates_culled + s.candidates_off_screen;
+                assert_eq!(all(&st_on), all(&st_off), "{what}");
+                assert!(st_on.candidates_off_screen <= st_off.candidates_off_screen, "{what}");
                 if opacity > 0.9 && layers == 1 && mode == Mode::Physical {
                     assert!(st_on.candidates_culled > 0, "{what}: culls nothing: {st_on:?}");
                 }

@@ -54,9 +54,12 @@ fn agreement(a: &Picture, b: &Picture, tol: u8) -> (f64, u8) {
 
 /// Draws `scene` on both backends and checks the agreement and the particle counts.
 fn compare(gpu: &mut Frame<GpuBackend>, mesh: &Mesh, scene: &Scene, what: &str) {
-    // The CPU reference without occlusion culling: culled candidates are neither generated nor
-    // counted there, while the GPU draws every candidate (the pictures are the same either way).
-    let (cpu, cs) = Frame::new(CpuBackend::default().with_occlusion(false)).render(mesh, scene).unwrap();
+    // The CPU reference without occlusion culling (culled candidates are neither generated nor
+    // counted there, while the GPU draws every candidate; the pictures are the same either way)
+    // and with every entry drawn whole, as the GPU does (physical mode's stratified deep
+    // entries are the same density, another draw: `CpuBackend::with_strata`).
+    let (cpu, cs) =
+        Frame::new(CpuBackend::default().with_occlusion(false).with_strata(false)).render(mesh, scene).unwrap();
     let (pic, gs, _) = render_scene(gpu, mesh, scene).unwrap_or_else(|e| panic!("{what}: {e}"));
     let (frac, worst) = agreement(&cpu, &pic, 2);
     eprintln!(

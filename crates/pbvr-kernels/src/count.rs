@@ -44,6 +44,17 @@ pub fn cell_count(e: Expected, seed: u32, cell: u32, ensemble: u32) -> u32 {
     e.floor + (r < e.frac) as u32
 }
 
+/// How many of a bisected piece's `n` candidates go to its first half (heap child 2·id; the
+/// second, 2·id + 1, gets the rest): ⌊n/2⌋, plus one for an odd `n` when bit 31 of word 1 of the
+/// piece's [`CELL_STREAM`] particle is set (`stream`: the piece's ensemble word, as its own
+/// candidates use; word 0 rounds counts). The halves have equal volumes, so every candidate stays
+/// uniform over the piece in expectation: a stratified split, used for deep cells.
+#[inline(always)]
+pub fn split_count(n: u32, seed: u32, cell: u32, stream: u32) -> u32 {
+    let r = particle_words(seed, cell, stream, CELL_STREAM)[1];
+    n / 2 + (n & 1 & (r >> 31))
+}
+
 /// The index `i` of the cell holding candidate `j`, for exclusive prefix sums `offsets`
 /// (`offsets[i]..offsets[i + 1]` are cell i's candidates, `offsets[0] = 0`): the last `i` with
 /// `offsets[i] <= j`. The binary search a GPU workgroup does (lower bound over `offsets[1..]`).
@@ -80,6 +91,20 @@ mod tests {
         }
         assert_eq!(Expected::of(3.0), Expected { floor: 3, frac: 0 });
         assert_eq!(Expected::of(0.5), Expected { floor: 0, frac: 1 << 31 });
+    }
+
+    #[test]
+    fn split_counts_add_up_and_halve_odd_counts_evenly() {
+        let mut extra = 0u32;
+        for c in 0..20_000u32 {
+            let n = 2 * (c % 50) + 1;
+            let a = split_count(n, 3, c, 7);
+            assert!(a == n / 2 || a == n / 2 + 1, "n {n}: {a}");
+            extra += a - n / 2;
+            assert_eq!(split_count(n - 1, 3, c, 7), (n - 1) / 2, "even counts split exactly");
+        }
+        // The odd candidate goes to either half with probability 1/2 (binomial bound, 5 sd).
+        assert!((extra as f64 - 10_000.0).abs() < 5.0 * 70.8, "{extra} of 20000");
     }
 
     #[test]

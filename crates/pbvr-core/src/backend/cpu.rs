@@ -51,6 +51,8 @@ pub struct CpuBackend {
     offsets: Vec<(u64, u32, u32, Vec<u64>)>,
     /// Occlusion culling on (the default).
     occlusion: bool,
+    /// Deep entries drawn as stratified trees (the default; see [`CpuBackend::with_strata`]).
+    strata: bool,
     tiles: Option<Tiles>,
 }
 
@@ -97,6 +99,7 @@ impl CpuBackend {
             binners: Mutex::new(Vec::new()),
             offsets: Vec::new(),
             occlusion: true,
+            strata: true,
             tiles: None,
         }
     }
@@ -105,6 +108,14 @@ impl CpuBackend {
     /// same bit for bit, off only generates the hidden candidates too).
     pub fn with_occlusion(mut self, on: bool) -> CpuBackend {
         self.occlusion = on;
+        self
+    }
+
+    /// The same backend drawing physical mode's deep entries as stratified bisection trees (on,
+    /// the default: their hidden and off-screen parts are skipped) or whole (off: the particles
+    /// the GPU backend draws, which samples every entry whole — the same density, another draw).
+    pub fn with_strata(mut self, on: bool) -> CpuBackend {
+        self.strata = on;
         self
     }
 
@@ -290,6 +301,7 @@ impl CpuBackend {
             weight: frame.weight,
             seed: frame.seed,
             hooks: Some(frame),
+            strata: self.strata,
         };
         let offsets: &[u64] = match (&owned, kept) {
             (Some(v), _) => v,
@@ -305,7 +317,7 @@ impl CpuBackend {
             }
             _ => Tiles::new(w, h),
         };
-        let occlusion = self.occlusion && plan.buckets.len() > 2;
+        let occlusion = self.occlusion;
         st.sample = match (&self.layered, &self.buffer, self.kind) {
             (Some(layered), _, _) => {
                 let occ = occlusion.then_some((&mut tiles, layered as &dyn Coverage));

@@ -28,6 +28,12 @@ pub const DEPTH_RATIO: f64 = 2.0;
 /// about as much as a few candidates).
 pub const MIN_SPLIT: f64 = 64.0;
 
+/// Expected candidates above which a piece that crosses only the sides of the frustum (not the
+/// near plane) is not split for them: the sampler draws such a piece as a deep entry, whose
+/// tree skips its off-screen parts lazily (`sample::strata`), so splitting it here would only
+/// cost plan entries.
+pub const LAZY_SIDES: f64 = 1024.0;
+
 /// Most bisections of one cell (piece numbers are heap numbers and must fit in 32 bits).
 pub const MAX_DEPTH: u32 = 30;
 
@@ -50,8 +56,15 @@ impl Piece {
     /// The scalar at its four vertices from the cell's vertex scalars (linear in the cell).
     #[inline]
     pub fn scalars(&self, cell: [f32; 4]) -> [f32; 4] {
-        self.weights.map(|w| (0..4).map(|m| w[m] * cell[m] as f64).sum::<f64>() as f32)
+        scalars_at(&self.weights, cell)
     }
+}
+
+/// The scalar at the four vertices of a tetrahedron inside a cell (rows of `weights`: each
+/// vertex's barycentric weights in the cell) from the cell's vertex scalars `cell`.
+#[inline]
+pub fn scalars_at(weights: &[[f64; 4]; 4], cell: [f32; 4]) -> [f32; 4] {
+    weights.map(|w| (0..4).map(|m| w[m] * cell[m] as f64).sum::<f64>() as f32)
 }
 
 /// Where a tetrahedron lies relative to the frustum.
@@ -66,7 +79,7 @@ pub enum Side {
 }
 
 /// The homogeneous subpixel coordinates of world points.
-fn homogeneous(view: &View, points: &[[f64; 3]; 4]) -> [DVec4; 4] {
+pub fn homogeneous(view: &View, points: &[[f64; 3]; 4]) -> [DVec4; 4] {
     points.map(|p| view.m * DVec3::from(p).extend(1.0))
 }
 
@@ -101,22 +114,28 @@ pub fn classify(view: &View, h: &[DVec4; 4]) -> Side {
 pub enum Decision {
     /// It lies outside the frustum: none of its particles can be drawn.
     Drop,
-    /// It straddles the frustum or spans more than [`DEPTH_RATIO`] of depths: split it.
+    /// It straddles the frustum (the near plane, or a side when it draws at most
+    /// [`LAZY_SIDES`]) or spans more than [`DEPTH_RATIO`] of depths: split it.
     Split,
-    /// It is inside and tight: sample it whole.
+    /// It is tight: sample it whole.
     Whole,
 }
 
 /// The [`Decision`] for a cell with these world vertices (the caller checks its expected count
 /// first: cells of few candidates are sampled whole).
-pub fn decide(view: &View, points: &[[f64; 3]; 4]) -> Decision {
+pub fn decide(view: &View, points: &[[f64; 3]; 4], e: f64) -> Decision {
     let h = homogeneous(view, points);
     match classify(view, &h) {
         Side::Outside => Decision::Drop,
-        Side::Straddles => Decision::Split,
-        Side::Inside if depth_ratio(&h) > DEPTH_RATIO => Decision::Split,
-        Side::Inside => Decision::Whole,
+        Side::Straddles if e <= LAZY_SIDES || crosses_near(view, &h) => Decision::Split,
+        Side::Straddles | Side::Inside if depth_ratio(&h) > DEPTH_RATIO => Decision::Split,
+        Side::Straddles | Side::Inside => Decision::Whole,
     }
+}
+
+/// Whether a vertex is nearer than the near plane.
+fn crosses_near(view: &View, h: &[DVec4; 4]) -> bool {
+    h.iter().any(|v| v.z < view.z_near)
 }
 
 fn depth_ratio(h: &[DVec4; 4]) -> f64 {
@@ -159,7 +178,8 @@ pub fn split(
             continue;
         }
         let (e, a, zmin) = bound(&p, &h, v);
-        let tight = side == Side::Inside && depth_ratio(&h) <= DEPTH_RATIO;
+        let sides_ok = side == Side::Inside || (e > LAZY_SIDES && !crosses_near(view, &h));
+        let tight = sides_ok && depth_ratio(&h) <= DEPTH_RATIO;
         if tight || e <= MIN_SPLIT || depth >= MAX_DEPTH {
             if e > 0.0 {
                 st.kept_volume += v;
@@ -167,27 +187,38 @@ pub fn split(
             }
             continue;
         }
-        // Bisect the longest edge (world length; ties to the first edge in a fixed order).
-        const EDGES: [(usize, usize); 6] = [(0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3)];
-        let len = |(i, j): (usize, usize)| DVec3::from(p[i]).distance_squared(DVec3::from(p[j]));
-        let mut best = EDGES[0];
-        for e in EDGES {
-            if len(e) > len(best) {
-                best = e;
-            }
-        }
-        let (i, j) = best;
-        let m: [f64; 3] = std::array::from_fn(|k| 0.5 * (p[i][k] + p[j][k]));
-        let ms: [f64; 4] = std::array::from_fn(|k| 0.5 * (s[i][k] + s[j][k]));
-        let (mut pa, mut sa, mut pb, mut sb) = (p, s, p, s);
-        pa[j] = m;
-        sa[j] = ms;
-        pb[i] = m;
-        sb[i] = ms;
+        let [(pa, sa), (pb, sb)] = bisect(&p, &s);
         stack.push((pb, sb, id.wrapping_mul(2).wrapping_add(1), depth + 1, 0.5 * v));
         stack.push((pa, sa, id.wrapping_mul(2), depth + 1, 0.5 * v));
     }
     st
+}
+
+/// A tetrahedron given by its world vertices and their barycentric weights in its cell.
+pub type Tet = ([[f64; 3]; 4], [[f64; 4]; 4]);
+
+/// The two halves of the tetrahedron `p` (weights `s`), cut through the midpoint of its longest
+/// edge (world length; ties to the first edge in a fixed order): the first half keeps the
+/// edge's first vertex (heap child 2·id), the second its other one (2·id + 1). The halves have
+/// equal volumes; the one bisection of the frustum split and of deep cells (`sample::strata`).
+pub fn bisect(p: &[[f64; 3]; 4], s: &[[f64; 4]; 4]) -> [Tet; 2] {
+    const EDGES: [(usize, usize); 6] = [(0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3)];
+    let len = |(i, j): (usize, usize)| DVec3::from(p[i]).distance_squared(DVec3::from(p[j]));
+    let mut best = EDGES[0];
+    for e in EDGES {
+        if len(e) > len(best) {
+            best = e;
+        }
+    }
+    let (i, j) = best;
+    let m: [f64; 3] = std::array::from_fn(|k| 0.5 * (p[i][k] + p[j][k]));
+    let ms: [f64; 4] = std::array::from_fn(|k| 0.5 * (s[i][k] + s[j][k]));
+    let (mut pa, mut sa, mut pb, mut sb) = (*p, *s, *p, *s);
+    pa[j] = m;
+    sa[j] = ms;
+    pb[i] = m;
+    sb[i] = ms;
+    [(pa, sa), (pb, sb)]
 }
 
 #[cfg(test)]

@@ -215,6 +215,9 @@ pub struct Plan {
     /// range, nearer buckets first (the order occlusion culling needs; the picture does not
     /// depend on the order).
     pub buckets: Vec<usize>,
+    /// Per bucket: a depth every entry of the bucket is nearer than at its nearest (the last is
+    /// +∞), so a part of an entry lying wholly beyond it can wait for a later bucket.
+    pub bucket_depths: Vec<f32>,
     /// Expected candidates per entry (before stochastic rounding).
     pub expected: Vec<f64>,
     /// Per entry: paper 1; physical orthographic 1/τ_max; perspective z_min²/(τ_max·g_max)
@@ -429,12 +432,22 @@ impl Entries {
 type Part = Result<Entries>;
 
 /// Depth bins of the front-to-back order (log-spaced between the nearest and farthest entry).
-const DEPTH_BINS: usize = 64;
+const DEPTH_BINS: usize = 4096;
 
-/// Fewest buckets' worth of candidates: a bucket closes once it holds 1/BUCKETS of the plan.
-const BUCKETS: f64 = 24.0;
+/// Most depth buckets: a bucket holds at least 1/MAX_BUCKETS of the plan's candidates.
+const MAX_BUCKETS: f64 = 1024.0;
 
-fn concat(parts: Vec<Part>, mode: Mode, mut stats: PrepareStats) -> Result<Plan> {
+/// Fewest depth buckets a plan is cut into (where it has that many distinct depth bins): a
+/// bucket holds at most 1/MIN_BUCKETS of the plan's candidates.
+const MIN_BUCKETS: f64 = 24.0;
+
+/// Candidates per subpixel a bucket holds at least: refreshing the tiles between buckets reads
+/// each uncovered subpixel once, so this bounds that work by the bucket's own, while keeping
+/// buckets thin in depth where the medium is dense (an opaque view covers its tiles within a
+/// few candidates per subpixel, and culling can only start at a bucket's end).
+const BUCKET_PER_SUBPIXEL: f64 = 2.0;
+
+fn concat(parts: Vec<Part>, mode: Mode, subpixels: f64, mut stats: PrepareStats) -> Result<Plan> {
     let mut parts_ok = Vec::with_capacity(parts.len());
     for p in parts {
         parts_ok.push(p?);
@@ -465,7 +478,11 @@ fn concat(parts: Vec<Part>, mode: Mode, mut stats: PrepareStats) -> Result<Plan>
         }
         stats.add(&p.stats);
     }
-    let buckets = if ordered && n > 0 { order_front_to_back(&mut all, total) } else { vec![0, n] };
+    let (buckets, bucket_depths) = if ordered && n > 0 {
+        order_front_to_back(&mut all, total, subpixels)
+    } else {
+        (vec![0, n], vec![f32::INFINITY])
+    };
     Ok(Plan {
         id: next_plan_id(),
         mode,
@@ -473,6 +490,7 @@ fn concat(parts: Vec<Part>, mode: Mode, mut stats: PrepareStats) -> Result<Plan>
         piece: all.piece,
         pieces: all.pieces,
         buckets,
+        bucket_depths,
         expected: all.expected,
         accept: all.accept,
         stats,
@@ -483,8 +501,10 @@ fn concat(parts: Vec<Part>, mode: Mode, mut stats: PrepareStats) -> Result<Plan>
 
 /// Sorts the entries (stably, a counting sort) into [`DEPTH_BINS`] log-spaced bins of their
 /// nearest depth and returns the bucket starts: consecutive bins merged until a bucket holds
-/// `total / BUCKETS` expected candidates.
-fn order_front_to_back(all: &mut Entries, total: f64) -> Vec<usize> {
+/// [`BUCKET_PER_SUBPIXEL`] candidates per subpixel of the view (at least `total /`
+/// [`MAX_BUCKETS`], at most `total /` [`MIN_BUCKETS`]) expected candidates, and the bucket
+/// depths ([`Plan::bucket_depths`]).
+fn order_front_to_back(all: &mut Entries, total: f64, subpixels: f64) -> (Vec<usize>, Vec<f32>) {
     let n = all.cells.len();
     let lo = all.zmin.iter().copied().fold(f32::INFINITY, f32::min).max(1e-30) as f64;
     let hi = all.zmin.iter().copied().fold(0.0f32, f32::max) as f64;
@@ -496,9 +516,9 @@ fn order_front_to_back(all: &mut Entries, total: f64) -> Vec<usize> {
         let t = ((z as f64).max(lo) / lo).ln() / span;
         ((t * DEPTH_BINS as f64) as usize).min(DEPTH_BINS - 1)
     };
-    let bins: Vec<u8> = all.zmin.par_iter().map(|&z| bin(z) as u8).collect();
-    let mut count = [0usize; DEPTH_BINS + 1];
-    let mut weight = [0.0f64; DEPTH_BINS];
+    let bins: Vec<u16> = all.zmin.par_iter().map(|&z| bin(z) as u16).collect();
+    let mut count = vec![0usize; DEPTH_BINS + 1];
+    let mut weight = vec![0.0f64; DEPTH_BINS];
     for (i, &b) in bins.iter().enumerate() {
         count[b as usize + 1] += 1;
         weight[b as usize] += all.expected[i];
@@ -506,7 +526,7 @@ fn order_front_to_back(all: &mut Entries, total: f64) -> Vec<usize> {
     for b in 0..DEPTH_BINS {
         count[b + 1] += count[b];
     }
-    let starts = count;
+    let starts = count.clone();
     let mut at = count;
     let mut order = vec![0usize; n];
     for (i, &b) in bins.iter().enumerate() {
@@ -522,18 +542,28 @@ fn order_front_to_back(all: &mut Entries, total: f64) -> Vec<usize> {
     permute(&mut all.accept, &order);
     all.zmin.clear();
     let mut buckets = vec![0];
+    let mut depths = Vec::new();
     let mut acc = 0.0;
+    let least = (BUCKET_PER_SUBPIXEL * subpixels).max(total / MAX_BUCKETS).min(total / MIN_BUCKETS);
+    // Bin b holds the depths z with ln(z / lo) / span · DEPTH_BINS < b + 1.
+    let bin_end = |b: usize| {
+        if span > 0.0 {
+            (lo * (span * (b + 1) as f64 / DEPTH_BINS as f64).exp()) as f32
+        } else {
+            f32::INFINITY
+        }
+    };
     for b in 0..DEPTH_BINS {
         acc += weight[b];
-        if acc >= total / BUCKETS && starts[b + 1] > *buckets.last().unwrap_or(&0) {
+        if acc >= least && starts[b + 1] > *buckets.last().unwrap_or(&0) && starts[b + 1] < n {
             buckets.push(starts[b + 1]);
+            depths.push(bin_end(b));
             acc = 0.0;
         }
     }
-    if *buckets.last().unwrap_or(&0) != n {
-        buckets.push(n);
-    }
-    buckets
+    buckets.push(n);
+    depths.push(f32::INFINITY);
+    (buckets, depths)
 }
 
 /// Physical mode's bound of a tetrahedron (a cell or a piece): (expected candidates, acceptance
@@ -645,7 +675,7 @@ impl PlanCache {
                     })
                     .collect();
                 let stats = PrepareStats { cells_total, ..Default::default() };
-                Base::Paper(concat(parts, Mode::Paper, stats)?.with_words(mesh))
+                Base::Paper(concat(parts, Mode::Paper, 0.0, stats)?.with_words(mesh))
             }
             Mode::Physical => {
                 let parts: Vec<(Vec<u32>, Vec<f64>, u64)> = (0..n.div_ceil(CHUNK))
@@ -774,7 +804,7 @@ impl PlanCache {
                     let points = mesh.tets[c as usize].map(|v| mesh.point(v));
                     let physical = matches!(self.base, Base::Physical { .. });
                     let decision = if physical && e > clip::MIN_SPLIT {
-                        clip::decide(view, &points)
+                        clip::decide(view, &points, e)
                     } else {
                         clip::Decision::Whole
                     };
@@ -823,7 +853,7 @@ impl PlanCache {
             })
             .collect();
         let stats = PrepareStats { cells_total: self.cells_total, cells_skipped: skipped, ..Default::default() };
-        Ok(concat(parts, mode, stats)?.with_words(mesh))
+        Ok(concat(parts, mode, view.width as f64 * view.height as f64, stats)?.with_words(mesh))
     }
 }
 

@@ -18,6 +18,9 @@ use pbvr_kernels::accept::Perspective;
 use pbvr_kernels::fold::Linear;
 use pbvr_kernels::particle::{candidate, CellConsts, Density, FrameConsts, Outcome};
 use rayon::prelude::*;
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+mod strata;
 
 /// Where generated particles go: the splat batch, or (benchmarks) a checksum or a recorder.
 pub trait Sink {
@@ -54,6 +57,8 @@ pub struct SampleStats {
     pub drawn: u64,
     /// Candidates not generated because their cell or piece was hidden (occlusion culling).
     pub culled: u64,
+    /// Candidates not generated because their part of a deep entry lay off screen.
+    pub off_screen: u64,
 }
 
 impl std::ops::Add for SampleStats {
@@ -64,6 +69,7 @@ impl std::ops::Add for SampleStats {
             accepted: self.accepted + o.accepted,
             drawn: self.drawn + o.drawn,
             culled: self.culled + o.culled,
+            off_screen: self.off_screen + o.off_screen,
         }
     }
 }
@@ -83,6 +89,9 @@ pub struct Sampler<'a> {
     /// The frame's hooks: chunks are skipped once it is cancelled, and each chunk's candidates
     /// are reported to its progress.
     pub hooks: Option<&'a crate::prepare::Prepared<'a>>,
+    /// Physical mode: draw deep entries as their stratified bisection trees ([`strata`]); off,
+    /// every entry is drawn whole, as the GPU backend does.
+    pub strata: bool,
 }
 
 const PAPER: u8 = 0;
@@ -103,14 +112,16 @@ impl Sampler<'_> {
             let p = &plan.pieces[piece as usize];
             (p.points, p.scalars(self.scalars.at(self.mesh, cell as usize)))
         };
-        let h = points.map(|p| (self.view.m * DVec3::from(p).extend(1.0)).as_vec4().to_array());
         // The hash's cell word: the global cell id when the mesh carries one (MPI pieces).
-        let g = CellConsts {
-            cell: plan.word(i),
-            scalar: Linear::<f32>::new(scalar),
-            position: Linear::<[f32; 4]>::new(h),
-            k,
-        };
+        self.consts(plan.word(i), &points, scalar, k)
+    }
+
+    /// The per-candidate constants of a tetrahedron (world vertices `points`, vertex scalars
+    /// `scalar`) whose candidates are keyed by cell word `word` and accepted with factor `k`,
+    /// and its homogeneous subpixel vertices (projected in f64, rounded to f32).
+    fn consts(&self, word: u32, points: &[[f64; 3]; 4], scalar: [f32; 4], k: f32) -> (CellConsts, [[f32; 4]; 4]) {
+        let h = points.map(|p| (self.view.m * DVec3::from(p).extend(1.0)).as_vec4().to_array());
+        let g = CellConsts { cell: word, scalar: Linear::<f32>::new(scalar), position: Linear::<[f32; 4]>::new(h), k };
         (g, h)
     }
 
@@ -192,13 +203,19 @@ impl Sampler<'_> {
         let single = [0, n];
         let buckets: &[usize] = if plan.buckets.len() >= 2 { &plan.buckets } else { &single };
         let mut st = SampleStats::default();
+        // Parts of deep entries beyond their bucket wait for theirs (only worth it when culling).
+        let later = (occlusion.is_some() && self.strata && buckets.len() > 2 && kind != PAPER).then(|| strata::Later {
+            lists: (0..buckets.len() - 1).map(|_| std::sync::Mutex::new(Vec::new())).collect(),
+        });
         for b in 0..buckets.len() - 1 {
             let range = offsets[buckets[b]]..offsets[buckets[b + 1]];
-            let tiles = match &occlusion {
-                Some((t, _)) if b > 0 => Some(&**t),
-                _ => None,
-            };
-            st = st + self.sample_range(plan, offsets, ensemble, kind, range, tiles, make, done);
+            let cull = occlusion.as_ref().map(|(t, buffer)| Cull { tiles: (b > 0).then_some(&**t), buffer: *buffer });
+            let at = Bucket { index: b, later: later.as_ref() };
+            if let Some(l) = &later {
+                let waiting = std::mem::take(&mut *l.lists[b].lock().unwrap_or_else(|e| e.into_inner()));
+                st = st + self.sample_deferred(plan, ensemble, kind, &waiting, cull, at, make, done);
+            }
+            st = st + self.sample_range(plan, offsets, ensemble, kind, range, cull, at, make, done);
             if b + 2 < buckets.len() {
                 if let Some((t, buffer)) = occlusion.as_mut() {
                     t.update(*buffer);
@@ -208,7 +225,8 @@ impl Sampler<'_> {
         st
     }
 
-    /// Candidates `range` of the prefix sum, in parallel chunks of [`CHUNK`].
+    /// Candidates `range` of the prefix sum, in parallel chunks of [`CHUNK`] taken in order
+    /// (front to back: every worker claims the next chunk, so culling sees the nearer ones).
     #[allow(clippy::too_many_arguments)]
     fn sample_range<S: Sink>(
         &self,
@@ -217,50 +235,192 @@ impl Sampler<'_> {
         ensemble: u32,
         kind: u8,
         range: std::ops::Range<u64>,
-        tiles: Option<&Tiles>,
+        cull: Option<Cull<'_>>,
+        at: Bucket<'_>,
         make: &(impl Fn() -> S + Sync),
         done: &(impl Fn(S) + Sync),
     ) -> SampleStats {
         let chunks = (range.end - range.start).div_ceil(CHUNK) as usize;
-        let z_near = self.view.z_near as f32;
-        (0..chunks)
+        let next = AtomicUsize::new(0);
+        let workers = rayon::current_num_threads().clamp(1, chunks.max(1));
+        (0..workers)
             .into_par_iter()
-            .map(|k| {
-                let start = range.start + k as u64 * CHUNK;
-                let end = (start + CHUNK).min(range.end);
-                if self.hooks.is_some_and(|h| h.control.cancelled()) {
-                    return SampleStats::default();
-                }
-                let mut i = offsets.partition_point(|&o| o <= start) - 1;
-                let mut sink = make();
+            .map(|_| {
                 let mut st = SampleStats::default();
-                let mut at = start;
-                while at < end {
-                    let cell_end = offsets[i + 1].min(end);
-                    if cell_end > at {
-                        let (g, h) = self.geom(plan, i, plan.accept[i]);
-                        let range = (at - offsets[i]) as u32..(cell_end - offsets[i]) as u32;
-                        if tiles.is_some_and(|t| hidden(t, &h, z_near)) {
-                            st.culled += (range.end - range.start) as u64;
-                        } else {
-                            let e = plan.stream(plan.piece.get(i).copied().unwrap_or(WHOLE), ensemble);
-                            match kind {
-                                PAPER => self.run_cell::<PAPER, S>(e, &g, range, &mut sink, &mut st),
-                                ORTHO => self.run_cell::<ORTHO, S>(e, &g, range, &mut sink, &mut st),
-                                _ => self.run_cell::<PERSP, S>(e, &g, range, &mut sink, &mut st),
-                            }
-                        }
-                        at = cell_end;
+                loop {
+                    let k = next.fetch_add(1, Ordering::Relaxed);
+                    if k >= chunks {
+                        break st;
                     }
-                    i += 1;
+                    let start = range.start + k as u64 * CHUNK;
+                    let end = (start + CHUNK).min(range.end);
+                    st = st + self.sample_chunk(plan, offsets, ensemble, kind, start..end, cull, at, make, done);
+                }
+            })
+            .reduce(SampleStats::default, |a, b| a + b)
+    }
+
+    /// The parts of deep entries deferred to this bucket, in parallel groups, each into a sink.
+    #[allow(clippy::too_many_arguments)]
+    fn sample_deferred<S: Sink>(
+        &self,
+        plan: &Plan,
+        ensemble: u32,
+        kind: u8,
+        waiting: &[strata::Deferred],
+        cull: Option<Cull<'_>>,
+        at: Bucket<'_>,
+        make: &(impl Fn() -> S + Sync),
+        done: &(impl Fn(S) + Sync),
+    ) -> SampleStats {
+        const GROUP: usize = 16;
+        waiting
+            .par_chunks(GROUP)
+            .map(|group| {
+                let mut st = SampleStats::default();
+                if self.hooks.is_some_and(|h| h.control.cancelled()) {
+                    return st;
+                }
+                let mut sink = make();
+                let later = at.later.map(|l| (l, at.index));
+                for d in group {
+                    let i = d.entry as usize;
+                    match kind {
+                        ORTHO => {
+                            self.run_deep::<ORTHO, S>(plan, i, ensemble, d.node, d.n, cull, later, &mut sink, &mut st)
+                        }
+                        _ => self.run_deep::<PERSP, S>(plan, i, ensemble, d.node, d.n, cull, later, &mut sink, &mut st),
+                    }
                 }
                 done(sink);
-                if let Some(h) = self.hooks {
-                    h.advance(end - start);
-                }
                 st
             })
             .reduce(SampleStats::default, |a, b| a + b)
+    }
+
+    /// Candidates `chunk` of the prefix sum into one sink.
+    #[allow(clippy::too_many_arguments)]
+    fn sample_chunk<S: Sink>(
+        &self,
+        plan: &Plan,
+        offsets: &[u64],
+        ensemble: u32,
+        kind: u8,
+        chunk: std::ops::Range<u64>,
+        cull: Option<Cull<'_>>,
+        bucket: Bucket<'_>,
+        make: &(impl Fn() -> S + Sync),
+        done: &(impl Fn(S) + Sync),
+    ) -> SampleStats {
+        let (start, end) = (chunk.start, chunk.end);
+        if self.hooks.is_some_and(|h| h.control.cancelled()) {
+            return SampleStats::default();
+        }
+        let z_near = self.view.z_near as f32;
+        let mut i = offsets.partition_point(|&o| o <= start) - 1;
+        let mut sink = make();
+        let mut st = SampleStats::default();
+        let mut at = start;
+        while at < end {
+            let cell_end = offsets[i + 1].min(end);
+            if cell_end > at {
+                let (g, h) = self.geom(plan, i, plan.accept[i]);
+                let n = (offsets[i + 1] - offsets[i]) as u32;
+                let range = (at - offsets[i]) as u32..(cell_end - offsets[i]) as u32;
+                let piece = plan.piece.get(i).copied().unwrap_or(WHOLE);
+                let e = plan.stream(piece, ensemble);
+                if cull.and_then(|c| c.tiles).is_some_and(|t| hidden(t, &h, z_near)) {
+                    st.culled += (range.end - range.start) as u64;
+                } else if kind != PAPER && self.strata && strata::deep(n, &h, z_near) {
+                    // A deep entry is drawn whole by the chunk holding its first candidate.
+                    if at == offsets[i] {
+                        let root = self.root(plan, i, e);
+                        let later = bucket.later.map(|l| (l, bucket.index));
+                        match kind {
+                            ORTHO => {
+                                self.run_deep::<ORTHO, S>(plan, i, ensemble, root, n, cull, later, &mut sink, &mut st)
+                            }
+                            _ => self.run_deep::<PERSP, S>(plan, i, ensemble, root, n, cull, later, &mut sink, &mut st),
+                        }
+                    }
+                } else {
+                    match kind {
+                        PAPER => self.run_cell::<PAPER, S>(e, &g, range, &mut sink, &mut st),
+                        ORTHO => self.run_cell::<ORTHO, S>(e, &g, range, &mut sink, &mut st),
+                        _ => self.run_cell::<PERSP, S>(e, &g, range, &mut sink, &mut st),
+                    }
+                }
+                at = cell_end;
+            }
+            i += 1;
+        }
+        done(sink);
+        if let Some(h) = self.hooks {
+            h.advance(end - start);
+        }
+        st
+    }
+}
+
+/// The bucket being drawn and where deferred parts of deep entries go.
+#[derive(Clone, Copy)]
+struct Bucket<'a> {
+    index: usize,
+    later: Option<&'a strata::Later>,
+}
+
+/// What occlusion culling reads during a bucket: the tiles as refreshed before it (none in the
+/// first bucket) and the live buffer the sinks splat into.
+#[derive(Clone, Copy)]
+struct Cull<'a> {
+    tiles: Option<&'a Tiles>,
+    buffer: &'a dyn Coverage,
+}
+
+/// The subpixel rectangle and depth range of a tetrahedron with homogeneous subpixel vertices
+/// `h`, `None` when a vertex is nearer than the near plane (its projection is not bounded then).
+#[inline]
+fn rect(h: &[[f32; 4]; 4], z_near: f32) -> Option<Rect> {
+    let mut r = Rect {
+        x0: f32::INFINITY,
+        y0: f32::INFINITY,
+        x1: f32::NEG_INFINITY,
+        y1: f32::NEG_INFINITY,
+        zmin: f32::INFINITY,
+        zmax: 0.0,
+    };
+    for v in h {
+        if !(v[2] >= z_near && v[3] > 0.0) {
+            return None;
+        }
+        let (x, y) = (v[0] / v[3], v[1] / v[3]);
+        r.x0 = r.x0.min(x);
+        r.x1 = r.x1.max(x);
+        r.y0 = r.y0.min(y);
+        r.y1 = r.y1.max(y);
+        r.zmin = r.zmin.min(v[2]);
+        r.zmax = r.zmax.max(v[2]);
+    }
+    Some(r)
+}
+
+/// A tetrahedron's screen rectangle (subpixels) and view depth range.
+#[derive(Clone, Copy, Debug)]
+struct Rect {
+    x0: f32,
+    y0: f32,
+    x1: f32,
+    y1: f32,
+    zmin: f32,
+    zmax: f32,
+}
+
+impl Rect {
+    /// The depth every particle of the tetrahedron is at least: particle depths are f32
+    /// interpolations of the vertex depths, so less a margin for their rounding.
+    #[inline]
+    fn near_limit(&self) -> f32 {
+        self.zmin - 1e-5 * self.zmax
     }
 }
 
@@ -268,22 +428,7 @@ impl Sampler<'_> {
 /// (never when a vertex is nearer than the near plane: its projection is not bounded then).
 #[inline]
 fn hidden(tiles: &Tiles, h: &[[f32; 4]; 4], z_near: f32) -> bool {
-    let (mut x0, mut y0, mut x1, mut y1) = (f32::INFINITY, f32::INFINITY, f32::NEG_INFINITY, f32::NEG_INFINITY);
-    let (mut zmin, mut zmax) = (f32::INFINITY, 0.0f32);
-    for v in h {
-        if !(v[2] >= z_near && v[3] > 0.0) {
-            return false;
-        }
-        let (x, y) = (v[0] / v[3], v[1] / v[3]);
-        x0 = x0.min(x);
-        x1 = x1.max(x);
-        y0 = y0.min(y);
-        y1 = y1.max(y);
-        zmin = zmin.min(v[2]);
-        zmax = zmax.max(v[2]);
-    }
-    // Particle depths are f32 interpolations of the vertex depths: allow for their rounding.
-    tiles.occludes(x0, y0, x1, y1, zmin, 1e-5 * zmax)
+    rect(h, z_near).is_some_and(|r| tiles.occludes(r.x0, r.y0, r.x1, r.y1, r.zmin, 1e-5 * r.zmax))
 }
 
 #[cfg(test)]
@@ -373,6 +518,7 @@ mod tests {
             weight: &lut,
             seed: 3,
             hooks: None,
+            strata: true,
         };
         // Independent projection: glam's right-handed look-at and OpenGL perspective, NDC to subpixels.
         let (w, h, l) = (cam.width as f32, cam.height as f32, 3.0f32);
@@ -387,6 +533,7 @@ mod tests {
                 piece: vec![WHOLE],
                 pieces: Vec::new(),
                 buckets: vec![0, 1],
+                bucket_depths: vec![f32::INFINITY],
                 expected: vec![1.0],
                 accept: vec![1.0],
                 stats: Default::default(),

@@ -130,6 +130,17 @@ impl super::tiles::Coverage for LayerBuffer {
         }
         Some(super::unpack(far).0)
     }
+
+    /// Every subpixel's K-th slot below `limit`.
+    fn covered_before(&self, x0: u32, y0: u32, x1: u32, y1: u32, limit: u64) -> bool {
+        let k = self.layers as usize;
+        (y0..y1).all(|y| {
+            (x0..x1).all(|x| {
+                let i = (y as usize * self.width as usize + x as usize) * k + k - 1;
+                self.data[i].load(Ordering::Relaxed) < limit
+            })
+        })
+    }
 }
 
 impl SplatTarget for LayerBuffer {

@@ -20,6 +20,11 @@ pub trait Coverage: Sync {
     /// The farthest depth at which every subpixel of `[x0, x1) × [y0, y1)` holds all its slots
     /// (one, or K layers), `None` if any does not.
     fn covered_far(&self, x0: u32, y0: u32, x1: u32, y1: u32) -> Option<f32>;
+
+    /// Whether every subpixel of `[x0, x1) × [y0, y1)` holds all its slots with keys below
+    /// `limit` (a [`super::pack`]ed depth: then no particle at or behind that depth can enter).
+    /// Reads the live buffer and stops at the first subpixel that fails.
+    fn covered_before(&self, x0: u32, y0: u32, x1: u32, y1: u32, limit: u64) -> bool;
 }
 
 impl Coverage for super::SplatBuffer {
@@ -36,6 +41,15 @@ impl Coverage for super::SplatBuffer {
             }
         }
         Some(super::unpack(far).0)
+    }
+
+    fn covered_before(&self, x0: u32, y0: u32, x1: u32, y1: u32, limit: u64) -> bool {
+        (y0..y1).all(|y| {
+            let row = (y as usize) * self.width as usize;
+            self.data[row + x0 as usize..row + x1 as usize]
+                .iter()
+                .all(|a| a.load(std::sync::atomic::Ordering::Relaxed) < limit)
+        })
     }
 }
 

@@ -1,0 +1,243 @@
+//! Deep entries (physical mode): a cell or piece whose candidates are many and
+//! deep — more than [`DEEP`] per subpixel of its screen rectangle, so optically
+//! thick: in an opaque medium only its near part can show — is sampled as the
+//! leaves of its bisection tree instead of in one go. The tree halves the entry
+//! by `prepare::clip::bisect` (the frustum split's bisection, continuing its heap
+//! numbers), and its count by `pbvr_kernels::count::split_count` (⌊n/2⌋ per
+//! half, the odd one to a hashed half: the halves have equal volumes, so every
+//! candidate stays uniform over the entry — a stratified version of the same
+//! density). A leaf draws its candidates from its own stream
+//! (`piece_stream(ensemble, heap number)`), as a frustum piece does.
+//!
+//! The tree is a function of the entry, its count and the view only, never of
+//! what has been drawn, so the particles are the same with culling on or off.
+//! With culling on, the near half is visited first and a node is skipped with
+//! everything below it when it lies off screen, in tiles covered nearer than
+//! its nearest depth, or behind what the live subpixel buffer already holds
+//! over its whole rectangle (keys only fall, so a skipped particle would have
+//! lost its depth test): occlusion culling then works inside one cell, which
+//! covering tiles between depth buckets cannot.
+
+use super::{rect, Cull, Rect, SampleStats, Sampler, Sink};
+use crate::prepare::clip::{bisect, scalars_at};
+use crate::prepare::{Plan, WHOLE};
+use crate::splat::pack;
+use glam::DVec3;
+use pbvr_kernels::count::split_count;
+use pbvr_kernels::hash::piece_stream;
+use std::collections::BinaryHeap;
+
+/// Candidates at or below which a node is not bisected (a node costs a few candidates' work).
+pub const LEAF: u32 = 64;
+
+/// Largest heap number still bisected (its children's numbers must fit in 32 bits).
+const MAX_ID: u32 = 1 << 30;
+
+/// Whether an entry of `n` candidates over the tetrahedron with homogeneous subpixel vertices
+/// `h` is deep: more than [`LEAF`], and wholly beyond the near plane (so its parts have bounded
+/// screen rectangles).
+#[inline]
+pub(super) fn deep(n: u32, h: &[[f32; 4]; 4], z_near: f32) -> bool {
+    n > LEAF && rect(h, z_near).is_some()
+}
+
+/// A node of an entry's bisection tree.
+#[derive(Clone, Copy, Debug)]
+pub(super) struct Node {
+    points: [[f64; 3]; 4],
+    /// Barycentric weights of its vertices in the cell.
+    weights: [[f64; 4]; 4],
+    /// Heap number in the cell's bisection (the cell is 1).
+    id: u32,
+    /// The hash's ensemble word of its candidates and of its count's split.
+    stream: u32,
+}
+
+/// A part of a deep entry waiting for the bucket its nearest depth falls in.
+pub(super) struct Deferred {
+    /// The plan entry.
+    pub entry: u32,
+    /// The part.
+    pub node: Node,
+    /// Its candidates.
+    pub n: u32,
+}
+
+/// Per depth bucket, the deferred parts of deep entries drawn in nearer buckets.
+pub(super) struct Later {
+    /// One list per bucket.
+    pub lists: Vec<std::sync::Mutex<Vec<Deferred>>>,
+}
+
+/// A node waiting in the frontier, ordered nearest first.
+struct Pending {
+    zmin: f32,
+    node: Node,
+    n: u32,
+}
+
+impl PartialEq for Pending {
+    fn eq(&self, o: &Self) -> bool {
+        self.cmp(o) == std::cmp::Ordering::Equal
+    }
+}
+impl Eq for Pending {}
+impl PartialOrd for Pending {
+    fn partial_cmp(&self, o: &Self) -> Option<std::cmp::Ordering> {
+        Some(self.cmp(o))
+    }
+}
+impl Ord for Pending {
+    /// Reversed depth (the max-heap pops the nearest), ties by heap number: a total order, so
+    /// the visiting order is the same on every run.
+    fn cmp(&self, o: &Self) -> std::cmp::Ordering {
+        o.zmin.total_cmp(&self.zmin).then(o.node.id.cmp(&self.node.id))
+    }
+}
+
+thread_local! {
+    /// Each worker's frontier, kept between entries and frames (no allocation once grown).
+    static FRONTIER: std::cell::RefCell<BinaryHeap<Pending>> = const { std::cell::RefCell::new(BinaryHeap::new()) };
+}
+
+/// What every node of one entry shares.
+struct Entry<'a> {
+    word: u32,
+    k: f32,
+    cell_scalar: [f32; 4],
+    ensemble: u32,
+    cull: Option<Cull<'a>>,
+}
+
+impl Sampler<'_> {
+    /// The root of plan entry `i`'s tree (its cell, or its frustum piece), drawing from `stream`.
+    pub(super) fn root(&self, plan: &Plan, i: usize, stream: u32) -> Node {
+        match plan.piece.get(i).copied().unwrap_or(WHOLE) {
+            WHOLE => {
+                let t = self.mesh.tets[plan.cells[i] as usize];
+                let identity = std::array::from_fn(|k| std::array::from_fn(|m| (k == m) as u32 as f64));
+                Node { points: t.map(|v| self.mesh.point(v)), weights: identity, id: 1, stream }
+            }
+            p => {
+                let p = &plan.pieces[p as usize];
+                Node { points: p.points, weights: p.weights, id: p.id, stream }
+            }
+        }
+    }
+
+    /// The `n` candidates of deep plan entry `i` below node `node` (its root, or a part deferred
+    /// to this bucket): nodes are taken nearest first (by their nearest depth), so culling sees
+    /// the near part of the entry drawn before it reaches the far part; with `later`, the parts
+    /// lying wholly beyond bucket `bucket`'s depth wait for their own bucket.
+    #[allow(clippy::too_many_arguments)]
+    pub(super) fn run_deep<const KIND: u8, S: Sink>(
+        &self,
+        plan: &Plan,
+        i: usize,
+        ensemble: u32,
+        node: Node,
+        n: u32,
+        cull: Option<Cull<'_>>,
+        later: Option<(&Later, usize)>,
+        sink: &mut S,
+        st: &mut SampleStats,
+    ) {
+        let entry = Entry {
+            word: plan.word(i),
+            k: plan.accept[i],
+            cell_scalar: self.scalars.at(self.mesh, plan.cells[i] as usize),
+            ensemble,
+            cull,
+        };
+        let limit = later.map_or(f32::INFINITY, |(_, b)| plan.bucket_depths[b]);
+        FRONTIER.with_borrow_mut(|heap| {
+            heap.clear();
+            heap.push(Pending { zmin: f32::NEG_INFINITY, node, n });
+            while let Some(Pending { node, n, zmin }) = heap.pop() {
+                if zmin >= limit {
+                    if let Some((l, _)) = later {
+                        let b = plan.bucket_depths.partition_point(|&d| d <= zmin);
+                        if let Some(list) = l.lists.get(b) {
+                            list.lock().unwrap_or_else(|e| e.into_inner()).push(Deferred { entry: i as u32, node, n });
+                            continue;
+                        }
+                    }
+                }
+                self.visit::<KIND, S>(&entry, node, n, heap, sink, st);
+            }
+        });
+    }
+
+    /// Node `node` of `n` candidates: culled, drawn (a leaf), or its halves queued in `heap`.
+    fn visit<const KIND: u8, S: Sink>(
+        &self,
+        entry: &Entry<'_>,
+        node: Node,
+        n: u32,
+        heap: &mut BinaryHeap<Pending>,
+        sink: &mut S,
+        st: &mut SampleStats,
+    ) {
+        if n == 0 {
+            return;
+        }
+        let scalar = scalars_at(&node.weights, entry.cell_scalar);
+        let (g, h) = self.consts(entry.word, &node.points, scalar, entry.k);
+        let z_near = self.view.z_near as f32;
+        let r = rect(&h, z_near);
+        if self.off_screen(&h, r.as_ref(), z_near) {
+            st.off_screen += n as u64;
+            return;
+        }
+        if let (Some(cull), Some(r)) = (entry.cull, r) {
+            if self.culled(cull, &r) {
+                st.culled += n as u64;
+                return;
+            }
+        }
+        let split = n > LEAF && node.id < MAX_ID && r.is_some();
+        if !split {
+            self.run_cell::<KIND, S>(node.stream, &g, 0..n, sink, st);
+            return;
+        }
+        let [a, b] = bisect(&node.points, &node.weights);
+        let na = split_count(n, self.seed, entry.word, node.stream);
+        let zmin = |t: &[[f64; 3]; 4]| {
+            t.iter().map(|p| (self.view.m * DVec3::from(*p).extend(1.0)).z).fold(f64::INFINITY, f64::min) as f32
+        };
+        for ((points, weights), id, n) in [(a, 2 * node.id, na), (b, 2 * node.id + 1, n - na)] {
+            let node = Node { points, weights, id, stream: piece_stream(entry.ensemble, id) };
+            heap.push(Pending { zmin: zmin(&node.points), node, n });
+        }
+    }
+
+    /// Whether no particle of a node (homogeneous vertices `h`, rectangle `r`) can land on the
+    /// screen: its rectangle lies more than a subpixel beyond a side (the margin covers the f32
+    /// interpolation of the projection), or every vertex is nearer than the near plane by more
+    /// than the f32 rounding of the depths.
+    fn off_screen(&self, h: &[[f32; 4]; 4], r: Option<&Rect>, z_near: f32) -> bool {
+        let (w, hh) = (self.view.width as f32, self.view.height as f32);
+        match r {
+            Some(r) => r.x1 < -1.0 || r.y1 < -1.0 || r.x0 >= w + 1.0 || r.y0 >= hh + 1.0,
+            None => h.iter().all(|v| v[2] < z_near * (1.0 - 1e-5)),
+        }
+    }
+
+    /// Whether no particle of a node with rectangle `r` can win a subpixel: it lies in tiles
+    /// covered nearer than its nearest depth, or behind every subpixel of the live buffer over
+    /// its rectangle (widened by a subpixel for the f32 projection).
+    fn culled(&self, cull: Cull<'_>, r: &Rect) -> bool {
+        let (w, h) = (self.view.width, self.view.height);
+        let limit = r.near_limit();
+        if !(limit > 0.0) {
+            return false;
+        }
+        if cull.tiles.is_some_and(|t| t.occludes(r.x0, r.y0, r.x1, r.y1, r.zmin, r.zmin - limit)) {
+            return true;
+        }
+        let col = |v: f32, n: u32| (v.max(0.0) as u32).min(n - 1);
+        let (x0, x1) = (col(r.x0 - 1.0, w), col(r.x1 + 1.0, w));
+        let (y0, y1) = (col(r.y0 - 1.0, h), col(r.y1 + 1.0, h));
+        cull.buffer.covered_before(x0, y0, x1 + 1, y1 + 1, pack(limit, 0.0))
+    }
+}
