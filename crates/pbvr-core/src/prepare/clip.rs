@@ -202,6 +202,15 @@ pub type Tet = ([[f64; 3]; 4], [[f64; 4]; 4]);
 /// edge's first vertex (heap child 2·id), the second its other one (2·id + 1). The halves have
 /// equal volumes; the one bisection of the frustum split and of deep cells (`sample::strata`).
 pub fn bisect(p: &[[f64; 3]; 4], s: &[[f64; 4]; 4]) -> [Tet; 2] {
+    let (i, j) = longest_edge(p);
+    let (pa, pb) = halves(p, i, j);
+    let (sa, sb) = halves(s, i, j);
+    [(pa, sa), (pb, sb)]
+}
+
+/// The longest edge (i, j), i < j, of the tetrahedron `p` (world length; ties to the first in
+/// the order (0,1), (0,2), (0,3), (1,2), (1,3), (2,3)): the edge [`bisect`] cuts.
+pub fn longest_edge(p: &[[f64; 3]; 4]) -> (usize, usize) {
     const EDGES: [(usize, usize); 6] = [(0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3)];
     let len = |(i, j): (usize, usize)| DVec3::from(p[i]).distance_squared(DVec3::from(p[j]));
     let mut best = EDGES[0];
@@ -210,15 +219,18 @@ pub fn bisect(p: &[[f64; 3]; 4], s: &[[f64; 4]; 4]) -> [Tet; 2] {
             best = e;
         }
     }
-    let (i, j) = best;
-    let m: [f64; 3] = std::array::from_fn(|k| 0.5 * (p[i][k] + p[j][k]));
-    let ms: [f64; 4] = std::array::from_fn(|k| 0.5 * (s[i][k] + s[j][k]));
-    let (mut pa, mut sa, mut pb, mut sb) = (*p, *s, *p, *s);
-    pa[j] = m;
-    sa[j] = ms;
-    pb[i] = m;
-    sb[i] = ms;
-    [(pa, sa), (pb, sb)]
+    best
+}
+
+/// Per-vertex values `v` of a tetrahedron (positions, weights, homogeneous coordinates: anything
+/// affine in the position) at the vertices of its two halves cut at the midpoint of edge (i, j):
+/// the first half has the midpoint in place of vertex j, the second in place of vertex i.
+pub fn halves<const N: usize>(v: &[[f64; N]; 4], i: usize, j: usize) -> ([[f64; N]; 4], [[f64; N]; 4]) {
+    let m: [f64; N] = std::array::from_fn(|k| 0.5 * (v[i][k] + v[j][k]));
+    let (mut a, mut b) = (*v, *v);
+    a[j] = m;
+    b[i] = m;
+    (a, b)
 }
 
 #[cfg(test)]

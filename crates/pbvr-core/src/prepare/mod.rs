@@ -26,8 +26,71 @@ use pbvr_kernels::hash::CELL_STREAM;
 use rayon::prelude::*;
 
 pub use clip::Piece;
+
 pub use lut::{Lut, LUT_SIZE};
 pub use prepared::{Control, Prepared, Progress};
+
+/// A tetrahedron's subpixel rectangle and view-depth range (from its f64 projection): what
+/// occlusion culling tests against the tiles. All NaN when a vertex is nearer than the near
+/// plane (its projection is unbounded: never culled).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ScreenRect {
+    /// Smallest subpixel x.
+    pub x0: f32,
+    /// Smallest subpixel y.
+    pub y0: f32,
+    /// Largest subpixel x.
+    pub x1: f32,
+    /// Largest subpixel y.
+    pub y1: f32,
+    /// Nearest view depth.
+    pub zmin: f32,
+    /// Farthest view depth.
+    pub zmax: f32,
+}
+
+impl ScreenRect {
+    /// The rectangle of a tetrahedron with f32 homogeneous subpixel vertices `h` (X·w, Y·w, z,
+    /// w), `None` when a vertex is nearer than `z_near` (its projection is not bounded then).
+    #[inline]
+    pub fn of(h: &[[f32; 4]; 4], z_near: f32) -> Option<ScreenRect> {
+        let mut r = ScreenRect {
+            x0: f32::INFINITY,
+            y0: f32::INFINITY,
+            x1: f32::NEG_INFINITY,
+            y1: f32::NEG_INFINITY,
+            zmin: f32::INFINITY,
+            zmax: 0.0,
+        };
+        for v in h {
+            if !(v[2] >= z_near && v[3] > 0.0) {
+                return None;
+            }
+            let (x, y) = (v[0] / v[3], v[1] / v[3]);
+            r.x0 = r.x0.min(x);
+            r.x1 = r.x1.max(x);
+            r.y0 = r.y0.min(y);
+            r.y1 = r.y1.max(y);
+            r.zmin = r.zmin.min(v[2]);
+            r.zmax = r.zmax.max(v[2]);
+        }
+        Some(r)
+    }
+
+    /// The plan's entry: from world vertices, projected in f64 and rounded to f32 as the sampler
+    /// rounds them; all NaN when unbounded.
+    fn of_points(view: &View, points: &[[f64; 3]; 4]) -> ScreenRect {
+        let h = clip::homogeneous(view, points).map(|v| v.as_vec4().to_array());
+        ScreenRect::of(&h, view.z_near as f32).unwrap_or(ScreenRect {
+            x0: f32::NAN,
+            y0: f32::NAN,
+            x1: f32::NAN,
+            y1: f32::NAN,
+            zmin: f32::NAN,
+            zmax: f32::NAN,
+        })
+    }
+}
 
 /// A fresh plan identity (see [`Plan::id`]).
 fn next_plan_id() -> u64 {
@@ -218,6 +281,9 @@ pub struct Plan {
     /// Per bucket: a depth every entry of the bucket is nearer than at its nearest (the last is
     /// +∞), so a part of an entry lying wholly beyond it can wait for a later bucket.
     pub bucket_depths: Vec<f32>,
+    /// Per entry of an ordered plan (empty otherwise): its screen rectangle and depth range, for
+    /// occlusion culling without projecting it again.
+    pub rects: Vec<ScreenRect>,
     /// Expected candidates per entry (before stochastic rounding).
     pub expected: Vec<f64>,
     /// Per entry: paper 1; physical orthographic 1/τ_max; perspective z_min²/(τ_max·g_max)
@@ -408,11 +474,15 @@ struct Entries {
     expected: Vec<f64>,
     accept: Vec<f32>,
     zmin: Vec<f32>,
+    rects: Vec<ScreenRect>,
     stats: PrepareStats,
 }
 
 impl Entries {
-    fn push(&mut self, cell: u32, piece: Option<Piece>, e: f64, a: f32, zmin: Option<f64>) {
+    fn push(&mut self, cell: u32, piece: Option<Piece>, e: f64, a: f32, zmin: Option<f64>, rect: Option<ScreenRect>) {
+        if let Some(r) = rect {
+            self.rects.push(r);
+        }
         self.cells.push(cell);
         self.expected.push(e);
         self.accept.push(a);
@@ -475,6 +545,7 @@ fn concat(parts: Vec<Part>, mode: Mode, subpixels: f64, mut stats: PrepareStats)
         all.pieces.extend_from_slice(&p.pieces);
         if ordered {
             all.zmin.extend_from_slice(&p.zmin);
+            all.rects.extend_from_slice(&p.rects);
         }
         stats.add(&p.stats);
     }
@@ -491,6 +562,7 @@ fn concat(parts: Vec<Part>, mode: Mode, subpixels: f64, mut stats: PrepareStats)
         pieces: all.pieces,
         buckets,
         bucket_depths,
+        rects: if ordered { all.rects } else { Vec::new() },
         expected: all.expected,
         accept: all.accept,
         stats,
@@ -540,6 +612,9 @@ fn order_front_to_back(all: &mut Entries, total: f64, subpixels: f64) -> (Vec<us
     permute(&mut all.piece, &order);
     permute(&mut all.expected, &order);
     permute(&mut all.accept, &order);
+    if all.rects.len() == n {
+        permute(&mut all.rects, &order);
+    }
     all.zmin.clear();
     let mut buckets = vec![0];
     let mut depths = Vec::new();
@@ -666,7 +741,7 @@ impl PlanCache {
                                 out.stats.cells_sampled += 1;
                                 out.stats.volume_sampled += mesh.volumes[c] as f64;
                                 out.stats.volume_visible += mesh.volumes[c] as f64;
-                                out.push(c as u32, None, e, 1.0, None);
+                                out.push(c as u32, None, e, 1.0, None, None);
                             } else {
                                 out.stats.cells_skipped += 1;
                             }
@@ -832,7 +907,14 @@ impl PlanCache {
                                 }
                                 drawn += e;
                                 out.stats.pieces += 1;
-                                out.push(c, Some(p), e, a, Some(z.max(view.z_near)));
+                                out.push(
+                                    c,
+                                    Some(p),
+                                    e,
+                                    a,
+                                    Some(z.max(view.z_near)),
+                                    Some(ScreenRect::of_points(view, &p.points)),
+                                );
                             });
                             if let Some(e) = failed {
                                 return Err(too_many(c, e));
@@ -847,7 +929,7 @@ impl PlanCache {
                         return Err(too_many(c, e));
                     }
                     out.stats.volume_visible += volume;
-                    out.push(c, None, e, a, Some(zmin.max(view.z_near)));
+                    out.push(c, None, e, a, Some(zmin.max(view.z_near)), Some(ScreenRect::of_points(view, &points)));
                 }
                 Ok(out)
             })

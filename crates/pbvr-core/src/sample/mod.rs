@@ -8,7 +8,7 @@
 //! large cell is shared among threads; nothing is stored per particle.
 
 use crate::mesh::Mesh;
-use crate::prepare::{Lut, Plan, Scalars, View, WHOLE};
+use crate::prepare::{Lut, Plan, Scalars, ScreenRect, View, WHOLE};
 use crate::scene::Mode;
 use crate::splat::layers::SplatTarget;
 use crate::splat::tiles::{Coverage, Tiles};
@@ -120,7 +120,14 @@ impl Sampler<'_> {
     /// `scalar`) whose candidates are keyed by cell word `word` and accepted with factor `k`,
     /// and its homogeneous subpixel vertices (projected in f64, rounded to f32).
     fn consts(&self, word: u32, points: &[[f64; 3]; 4], scalar: [f32; 4], k: f32) -> (CellConsts, [[f32; 4]; 4]) {
-        let h = points.map(|p| (self.view.m * DVec3::from(p).extend(1.0)).as_vec4().to_array());
+        let h = points.map(|p| (self.view.m * DVec3::from(p).extend(1.0)).to_array());
+        self.consts_of(word, &h, scalar, k)
+    }
+
+    /// [`Sampler::consts`] from the f64 homogeneous subpixel vertices `h`.
+    #[inline]
+    fn consts_of(&self, word: u32, h: &[[f64; 4]; 4], scalar: [f32; 4], k: f32) -> (CellConsts, [[f32; 4]; 4]) {
+        let h = h.map(|v| v.map(|c| c as f32));
         let g = CellConsts { cell: word, scalar: Linear::<f32>::new(scalar), position: Linear::<[f32; 4]>::new(h), k };
         (g, h)
     }
@@ -324,14 +331,21 @@ impl Sampler<'_> {
         while at < end {
             let cell_end = offsets[i + 1].min(end);
             if cell_end > at {
+                let range = (at - offsets[i]) as u32..(cell_end - offsets[i]) as u32;
+                let tiles = cull.and_then(|c| c.tiles);
+                if let (Some(t), Some(r)) = (tiles, plan.rects.get(i)) {
+                    if hidden(t, r) {
+                        st.culled += (range.end - range.start) as u64;
+                        at = cell_end;
+                        i += 1;
+                        continue;
+                    }
+                }
                 let (g, h) = self.geom(plan, i, plan.accept[i]);
                 let n = (offsets[i + 1] - offsets[i]) as u32;
-                let range = (at - offsets[i]) as u32..(cell_end - offsets[i]) as u32;
                 let piece = plan.piece.get(i).copied().unwrap_or(WHOLE);
                 let e = plan.stream(piece, ensemble);
-                if cull.and_then(|c| c.tiles).is_some_and(|t| hidden(t, &h, z_near)) {
-                    st.culled += (range.end - range.start) as u64;
-                } else if kind != PAPER && self.strata && strata::deep(n, &h, z_near) {
+                if kind != PAPER && self.strata && strata::deep(n, &h, z_near, self.view.width, self.view.height) {
                     // A deep entry is drawn whole by the chunk holding its first candidate.
                     if at == offsets[i] {
                         let root = self.root(plan, i, e);
@@ -377,58 +391,24 @@ struct Cull<'a> {
     buffer: &'a dyn Coverage,
 }
 
-/// The subpixel rectangle and depth range of a tetrahedron with homogeneous subpixel vertices
-/// `h`, `None` when a vertex is nearer than the near plane (its projection is not bounded then).
+/// The screen rectangle of homogeneous subpixel vertices `h` (see [`ScreenRect::of`]).
 #[inline]
-fn rect(h: &[[f32; 4]; 4], z_near: f32) -> Option<Rect> {
-    let mut r = Rect {
-        x0: f32::INFINITY,
-        y0: f32::INFINITY,
-        x1: f32::NEG_INFINITY,
-        y1: f32::NEG_INFINITY,
-        zmin: f32::INFINITY,
-        zmax: 0.0,
-    };
-    for v in h {
-        if !(v[2] >= z_near && v[3] > 0.0) {
-            return None;
-        }
-        let (x, y) = (v[0] / v[3], v[1] / v[3]);
-        r.x0 = r.x0.min(x);
-        r.x1 = r.x1.max(x);
-        r.y0 = r.y0.min(y);
-        r.y1 = r.y1.max(y);
-        r.zmin = r.zmin.min(v[2]);
-        r.zmax = r.zmax.max(v[2]);
-    }
-    Some(r)
+fn rect(h: &[[f32; 4]; 4], z_near: f32) -> Option<ScreenRect> {
+    ScreenRect::of(h, z_near)
 }
 
-/// A tetrahedron's screen rectangle (subpixels) and view depth range.
-#[derive(Clone, Copy, Debug)]
-struct Rect {
-    x0: f32,
-    y0: f32,
-    x1: f32,
-    y1: f32,
-    zmin: f32,
-    zmax: f32,
-}
-
-impl Rect {
-    /// The depth every particle of the tetrahedron is at least: particle depths are f32
-    /// interpolations of the vertex depths, so less a margin for their rounding.
-    #[inline]
-    fn near_limit(&self) -> f32 {
-        self.zmin - 1e-5 * self.zmax
-    }
-}
-
-/// Whether the tetrahedron with homogeneous subpixel vertices `h` is hidden by covered `tiles`
-/// (never when a vertex is nearer than the near plane: its projection is not bounded then).
+/// The depth every particle of a tetrahedron with rectangle `r` is at least: particle depths are
+/// f32 interpolations of the vertex depths, so less a margin for their rounding.
 #[inline]
-fn hidden(tiles: &Tiles, h: &[[f32; 4]; 4], z_near: f32) -> bool {
-    rect(h, z_near).is_some_and(|r| tiles.occludes(r.x0, r.y0, r.x1, r.y1, r.zmin, 1e-5 * r.zmax))
+fn near_limit(r: &ScreenRect) -> f32 {
+    r.zmin - 1e-5 * r.zmax
+}
+
+/// Whether a tetrahedron with screen rectangle `r` is hidden by covered `tiles`.
+#[inline]
+fn hidden(tiles: &Tiles, r: &ScreenRect) -> bool {
+    // NaN (unbounded) rectangles are never occluded.
+    tiles.occludes(r.x0, r.y0, r.x1, r.y1, r.zmin, 1e-5 * r.zmax)
 }
 
 #[cfg(test)]
@@ -534,6 +514,7 @@ mod tests {
                 pieces: Vec::new(),
                 buckets: vec![0, 1],
                 bucket_depths: vec![f32::INFINITY],
+                rects: Vec::new(),
                 expected: vec![1.0],
                 accept: vec![1.0],
                 stats: Default::default(),

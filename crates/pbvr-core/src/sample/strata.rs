@@ -18,11 +18,10 @@
 //! lost its depth test): occlusion culling then works inside one cell, which
 //! covering tiles between depth buckets cannot.
 
-use super::{rect, Cull, Rect, SampleStats, Sampler, Sink};
-use crate::prepare::clip::{bisect, scalars_at};
-use crate::prepare::{Plan, WHOLE};
+use super::{near_limit, rect, Cull, SampleStats, Sampler, Sink};
+use crate::prepare::clip::{halves, homogeneous, longest_edge, scalars_at};
+use crate::prepare::{Plan, ScreenRect, WHOLE};
 use crate::splat::pack;
-use glam::DVec3;
 use pbvr_kernels::count::split_count;
 use pbvr_kernels::hash::piece_stream;
 use std::collections::BinaryHeap;
@@ -30,15 +29,36 @@ use std::collections::BinaryHeap;
 /// Candidates at or below which a node is not bisected (a node costs a few candidates' work).
 pub const LEAF: u32 = 64;
 
+/// Most subpixels of the live buffer read per candidate a node could save.
+const SCAN_PER_CANDIDATE: u64 = 8;
+
 /// Largest heap number still bisected (its children's numbers must fit in 32 bits).
 const MAX_ID: u32 = 1 << 30;
 
-/// Whether an entry of `n` candidates over the tetrahedron with homogeneous subpixel vertices
-/// `h` is deep: more than [`LEAF`], and wholly beyond the near plane (so its parts have bounded
-/// screen rectangles).
+/// Candidates per subpixel of its rectangle above which a node is split (it can hide its own
+/// far part).
+pub const DEEP: f32 = 1.0;
+
+/// Rectangle area (subpixels) above which a node is split (so what covers part of it can cull
+/// that part).
+pub const WIDE: f32 = 256.0;
+
+/// Whether a tetrahedron of `n` candidates over the screen rectangle `r` (of a `width` ×
+/// `height` subpixel view) is worth bisecting: more than [`LEAF`] candidates, and deep (more than
+/// [`DEEP`] per subpixel), wide (over [`WIDE`] subpixels) or across a side of the screen.
 #[inline]
-pub(super) fn deep(n: u32, h: &[[f32; 4]; 4], z_near: f32) -> bool {
-    n > LEAF && rect(h, z_near).is_some()
+fn worth_splitting(n: u32, r: &ScreenRect, width: u32, height: u32) -> bool {
+    let area = ((r.x1 - r.x0) * (r.y1 - r.y0)).max(1.0);
+    let across = r.x0 < 0.0 || r.y0 < 0.0 || r.x1 > width as f32 || r.y1 > height as f32;
+    n > LEAF && (n as f32 > DEEP * area || area > WIDE || across)
+}
+
+/// Whether an entry of `n` candidates over the tetrahedron with homogeneous subpixel vertices
+/// `h` is drawn as a tree: wholly beyond the near plane (so its parts have bounded screen
+/// rectangles) and [`worth_splitting`].
+#[inline]
+pub(super) fn deep(n: u32, h: &[[f32; 4]; 4], z_near: f32, width: u32, height: u32) -> bool {
+    n > LEAF && rect(h, z_near).is_some_and(|r| worth_splitting(n, &r, width, height))
 }
 
 /// A node of an entry's bisection tree.
@@ -47,6 +67,9 @@ pub(super) struct Node {
     points: [[f64; 3]; 4],
     /// Barycentric weights of its vertices in the cell.
     weights: [[f64; 4]; 4],
+    /// Homogeneous subpixel coordinates of its vertices (the root's projected, a half's those
+    /// of its parent with the cut edge's mean in place of one: the projection is affine).
+    h: [[f64; 4]; 4],
     /// Heap number in the cell's bisection (the cell is 1).
     id: u32,
     /// The hash's ensemble word of its candidates and of its count's split.
@@ -69,10 +92,12 @@ pub(super) struct Later {
     pub lists: Vec<std::sync::Mutex<Vec<Deferred>>>,
 }
 
-/// A node waiting in the frontier, ordered nearest first.
+/// A node waiting in the frontier, ordered nearest first (the node itself waits in a slot of
+/// [`Frontier::nodes`], so the heap moves 16 bytes, not the node).
 struct Pending {
     zmin: f32,
-    node: Node,
+    id: u32,
+    slot: u32,
     n: u32,
 }
 
@@ -91,13 +116,49 @@ impl Ord for Pending {
     /// Reversed depth (the max-heap pops the nearest), ties by heap number: a total order, so
     /// the visiting order is the same on every run.
     fn cmp(&self, o: &Self) -> std::cmp::Ordering {
-        o.zmin.total_cmp(&self.zmin).then(o.node.id.cmp(&self.node.id))
+        o.zmin.total_cmp(&self.zmin).then(o.id.cmp(&self.id))
+    }
+}
+
+/// One worker's frontier: the heap of waiting nodes and the slots holding them.
+#[derive(Default)]
+struct Frontier {
+    heap: BinaryHeap<Pending>,
+    nodes: Vec<Node>,
+    free: Vec<u32>,
+}
+
+impl Frontier {
+    fn push(&mut self, zmin: f32, node: Node, n: u32) {
+        let slot = match self.free.pop() {
+            Some(s) => {
+                self.nodes[s as usize] = node;
+                s
+            }
+            None => {
+                self.nodes.push(node);
+                (self.nodes.len() - 1) as u32
+            }
+        };
+        self.heap.push(Pending { zmin, id: node.id, slot, n });
+    }
+
+    fn pop(&mut self) -> Option<(f32, Node, u32)> {
+        let p = self.heap.pop()?;
+        self.free.push(p.slot);
+        Some((p.zmin, self.nodes[p.slot as usize], p.n))
+    }
+
+    fn clear(&mut self) {
+        self.heap.clear();
+        self.nodes.clear();
+        self.free.clear();
     }
 }
 
 thread_local! {
     /// Each worker's frontier, kept between entries and frames (no allocation once grown).
-    static FRONTIER: std::cell::RefCell<BinaryHeap<Pending>> = const { std::cell::RefCell::new(BinaryHeap::new()) };
+    static FRONTIER: std::cell::RefCell<Frontier> = std::cell::RefCell::new(Frontier::default());
 }
 
 /// What every node of one entry shares.
@@ -112,17 +173,19 @@ struct Entry<'a> {
 impl Sampler<'_> {
     /// The root of plan entry `i`'s tree (its cell, or its frustum piece), drawing from `stream`.
     pub(super) fn root(&self, plan: &Plan, i: usize, stream: u32) -> Node {
-        match plan.piece.get(i).copied().unwrap_or(WHOLE) {
+        let (points, weights, id) = match plan.piece.get(i).copied().unwrap_or(WHOLE) {
             WHOLE => {
                 let t = self.mesh.tets[plan.cells[i] as usize];
                 let identity = std::array::from_fn(|k| std::array::from_fn(|m| (k == m) as u32 as f64));
-                Node { points: t.map(|v| self.mesh.point(v)), weights: identity, id: 1, stream }
+                (t.map(|v| self.mesh.point(v)), identity, 1)
             }
             p => {
                 let p = &plan.pieces[p as usize];
-                Node { points: p.points, weights: p.weights, id: p.id, stream }
+                (p.points, p.weights, p.id)
             }
-        }
+        };
+        let h = homogeneous(self.view, &points).map(|v| v.to_array());
+        Node { points, weights, h, id, stream }
     }
 
     /// The `n` candidates of deep plan entry `i` below node `node` (its root, or a part deferred
@@ -152,8 +215,8 @@ impl Sampler<'_> {
         let limit = later.map_or(f32::INFINITY, |(_, b)| plan.bucket_depths[b]);
         FRONTIER.with_borrow_mut(|heap| {
             heap.clear();
-            heap.push(Pending { zmin: f32::NEG_INFINITY, node, n });
-            while let Some(Pending { node, n, zmin }) = heap.pop() {
+            heap.push(f32::NEG_INFINITY, node, n);
+            while let Some((zmin, node, n)) = heap.pop() {
                 if zmin >= limit {
                     if let Some((l, _)) = later {
                         let b = plan.bucket_depths.partition_point(|&d| d <= zmin);
@@ -174,7 +237,7 @@ impl Sampler<'_> {
         entry: &Entry<'_>,
         node: Node,
         n: u32,
-        heap: &mut BinaryHeap<Pending>,
+        heap: &mut Frontier,
         sink: &mut S,
         st: &mut SampleStats,
     ) {
@@ -182,7 +245,7 @@ impl Sampler<'_> {
             return;
         }
         let scalar = scalars_at(&node.weights, entry.cell_scalar);
-        let (g, h) = self.consts(entry.word, &node.points, scalar, entry.k);
+        let (g, h) = self.consts_of(entry.word, &node.h, scalar, entry.k);
         let z_near = self.view.z_near as f32;
         let r = rect(&h, z_near);
         if self.off_screen(&h, r.as_ref(), z_near) {
@@ -190,24 +253,26 @@ impl Sampler<'_> {
             return;
         }
         if let (Some(cull), Some(r)) = (entry.cull, r) {
-            if self.culled(cull, &r) {
+            if self.culled(cull, &r, n) {
                 st.culled += n as u64;
                 return;
             }
         }
-        let split = n > LEAF && node.id < MAX_ID && r.is_some();
+        let (width, height) = (self.view.width, self.view.height);
+        let split = node.id < MAX_ID && r.is_some_and(|r| worth_splitting(n, &r, width, height));
         if !split {
             self.run_cell::<KIND, S>(node.stream, &g, 0..n, sink, st);
             return;
         }
-        let [a, b] = bisect(&node.points, &node.weights);
+        let (i, j) = longest_edge(&node.points);
+        let (pa, pb) = halves(&node.points, i, j);
+        let (wa, wb) = halves(&node.weights, i, j);
+        let (ha, hb) = halves(&node.h, i, j);
         let na = split_count(n, self.seed, entry.word, node.stream);
-        let zmin = |t: &[[f64; 3]; 4]| {
-            t.iter().map(|p| (self.view.m * DVec3::from(*p).extend(1.0)).z).fold(f64::INFINITY, f64::min) as f32
-        };
-        for ((points, weights), id, n) in [(a, 2 * node.id, na), (b, 2 * node.id + 1, n - na)] {
-            let node = Node { points, weights, id, stream: piece_stream(entry.ensemble, id) };
-            heap.push(Pending { zmin: zmin(&node.points), node, n });
+        let zmin = |h: &[[f64; 4]; 4]| h.iter().map(|v| v[2]).fold(f64::INFINITY, f64::min) as f32;
+        for (points, weights, h, id, n) in [(pa, wa, ha, 2 * node.id, na), (pb, wb, hb, 2 * node.id + 1, n - na)] {
+            let node = Node { points, weights, h, id, stream: piece_stream(entry.ensemble, id) };
+            heap.push(zmin(&h), node, n);
         }
     }
 
@@ -215,7 +280,7 @@ impl Sampler<'_> {
     /// screen: its rectangle lies more than a subpixel beyond a side (the margin covers the f32
     /// interpolation of the projection), or every vertex is nearer than the near plane by more
     /// than the f32 rounding of the depths.
-    fn off_screen(&self, h: &[[f32; 4]; 4], r: Option<&Rect>, z_near: f32) -> bool {
+    fn off_screen(&self, h: &[[f32; 4]; 4], r: Option<&ScreenRect>, z_near: f32) -> bool {
         let (w, hh) = (self.view.width as f32, self.view.height as f32);
         match r {
             Some(r) => r.x1 < -1.0 || r.y1 < -1.0 || r.x0 >= w + 1.0 || r.y0 >= hh + 1.0,
@@ -226,9 +291,9 @@ impl Sampler<'_> {
     /// Whether no particle of a node with rectangle `r` can win a subpixel: it lies in tiles
     /// covered nearer than its nearest depth, or behind every subpixel of the live buffer over
     /// its rectangle (widened by a subpixel for the f32 projection).
-    fn culled(&self, cull: Cull<'_>, r: &Rect) -> bool {
+    fn culled(&self, cull: Cull<'_>, r: &ScreenRect, n: u32) -> bool {
         let (w, h) = (self.view.width, self.view.height);
-        let limit = r.near_limit();
+        let limit = near_limit(r);
         if !(limit > 0.0) {
             return false;
         }
@@ -238,6 +303,8 @@ impl Sampler<'_> {
         let col = |v: f32, n: u32| (v.max(0.0) as u32).min(n - 1);
         let (x0, x1) = (col(r.x0 - 1.0, w), col(r.x1 + 1.0, w));
         let (y0, y1) = (col(r.y0 - 1.0, h), col(r.y1 + 1.0, h));
-        cull.buffer.covered_before(x0, y0, x1 + 1, y1 + 1, pack(limit, 0.0))
+        // Reading the buffer costs a load per subpixel: only where it may save more.
+        let area = (x1 + 1 - x0) as u64 * (y1 + 1 - y0) as u64;
+        area <= SCAN_PER_CANDIDATE * n as u64 && cull.buffer.covered_before(x0, y0, x1 + 1, y1 + 1, pack(limit, 0.0))
     }
 }
