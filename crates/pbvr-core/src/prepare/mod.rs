@@ -549,10 +549,11 @@ fn concat(parts: Vec<Part>, mode: Mode, subpixels: f64, mut stats: PrepareStats)
         }
         stats.add(&p.stats);
     }
-    let (buckets, bucket_depths) = if ordered && n > 0 {
-        order_front_to_back(&mut all, total, subpixels)
-    } else {
-        (vec![0, n], vec![f32::INFINITY])
+    // Fewer candidates than BUCKET_PER_SUBPIXEL per subpixel cannot cover the view: one bucket,
+    // no tile refreshes (the entries are still ordered, with their rectangles).
+    let (buckets, bucket_depths) = match order_front_to_back_if(ordered && n > 0, &mut all, total, subpixels) {
+        Some((b, d)) if total >= BUCKET_PER_SUBPIXEL * subpixels => (b, d),
+        _ => (vec![0, n], vec![f32::INFINITY]),
     };
     Ok(Plan {
         id: next_plan_id(),
@@ -569,6 +570,16 @@ fn concat(parts: Vec<Part>, mode: Mode, subpixels: f64, mut stats: PrepareStats)
         expected_total: total,
         words: None,
     })
+}
+
+/// [`order_front_to_back`] when `ordered`.
+fn order_front_to_back_if(
+    ordered: bool,
+    all: &mut Entries,
+    total: f64,
+    subpixels: f64,
+) -> Option<(Vec<usize>, Vec<f32>)> {
+    ordered.then(|| order_front_to_back(all, total, subpixels))
 }
 
 /// Sorts the entries (stably, a counting sort) into [`DEPTH_BINS`] log-spaced bins of their
