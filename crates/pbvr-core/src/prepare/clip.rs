@@ -22,7 +22,7 @@ use glam::{DVec3, DVec4};
 
 /// Largest z_max / z_min of a piece that is not bisected further (the 1/z² of the density
 /// bound then overshoots by at most this squared at the piece's far end).
-pub const DEPTH_RATIO: f64 = 2.0;
+pub const DEPTH_RATIO: f64 = 1.5;
 
 /// Expected candidates at or below which a piece is not bisected further (a plan entry costs
 /// about as much as a few candidates).
