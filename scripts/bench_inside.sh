@@ -9,6 +9,7 @@
 #   scripts/bench_inside.sh                          # builds target/release/pbvr (no viewer)
 #   BIN=path/to/pbvr BEFORE=path/to/old/pbvr scripts/bench_inside.sh   # time given builds; BEFORE
 #                                                    # adds the "before" column (an older pbvr)
+#   REPEAT=5 scripts/bench_inside.sh                 # rounds per run (default 3): the table shows medians
 set -euo pipefail
 cd "$(dirname "$0")/.."
 ROOT=$PWD
@@ -31,30 +32,40 @@ run() {
     fi
 }
 
-for v in rfa_inside fighter_inside block_centre fighter_opaque fighter_shared_opacity; do
-    run "$v" "$BIN" "$S/$v.json"
-    run "${v}_raycast" "$BIN" "$S/$v.json" --method raycast
-    if [ -n "${BEFORE:-}" ]; then run "${v}_before" "$BEFORE" "$S/$v.json"; fi
-done
-for size in 160x120 640x480; do
-    run "rfa_inside_$size" "$BIN" "$S/rfa_inside.json" --size "$size"
-    run "rfa_inside_${size}_raycast" "$BIN" "$S/rfa_inside.json" --size "$size" --method raycast
+# REPEAT rounds (default 3), interleaved; the table takes each run's median frame time.
+for k in $(seq "${REPEAT:-3}"); do
+    for v in rfa_inside fighter_inside block_centre fighter_opaque fighter_shared_opacity; do
+        run "$v.r$k" "$BIN" "$S/$v.json"
+        run "${v}_raycast.r$k" "$BIN" "$S/$v.json" --method raycast
+        if [ -n "${BEFORE:-}" ]; then run "${v}_before.r$k" "$BEFORE" "$S/$v.json"; fi
+    done
+    for size in 160x120 640x480; do
+        run "rfa_inside_$size.r$k" "$BIN" "$S/rfa_inside.json" --size "$size"
+        run "rfa_inside_${size}_raycast.r$k" "$BIN" "$S/rfa_inside.json" --size "$size" --method raycast
+    done
 done
 
 python3 - "$OUT" "${BEFORE:+yes}" <<'PY'
 import json, os, sys
 out, before = sys.argv[1], sys.argv[2] == "yes"
-def J(n):
-    p = os.path.join(out, n + ".json")
+import glob
+def J1(p):
     t = open(p).read()
     return json.loads(t[t.index("{"):]) if "{" in t else {"error": t.strip()}
+def J(n):
+    """The run of `n` with the median frame time over its rounds (the first error otherwise)."""
+    runs = [J1(p) for p in sorted(glob.glob(os.path.join(out, n + ".r*.json")))]
+    ok = sorted((r for r in runs if "frame_ms" in r), key=lambda r: r["frame_ms"])
+    if not ok:
+        return runs[0] if runs else {"error": "not run"}
+    return ok[(len(ok) - 1) // 2]
 def secs(d):
     if "error" in d:
         return "refused" if "candidates" in d["error"] else "error"
     return f"{d['frame_ms'] / 1e3:.2f}"
-print("| view | size | pbvr 16 ens. (s) | candidates / pixel | clipped away | culled | ray caster (s) | pbvr / ray caster |"
-      + (" before (s) |" if before else ""))
-print("| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: |" + (" ---: |" if before else ""))
+print("| view | size | pbvr 16 ens. (s) | candidates / pixel | clipped away | culled | off screen | ray caster (s) | pbvr / ray caster |"
+      + (" before (s) | before: candidates / pixel |" if before else ""))
+print("| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |" + (" ---: | ---: |" if before else ""))
 rows = [(v, v) for v in ["rfa_inside", "fighter_inside", "block_centre", "fighter_opaque", "fighter_shared_opacity"]]
 rows[1:1] = [("rfa_inside_160x120", "rfa_inside"), ("rfa_inside_640x480", "rfa_inside")]
 for name, view in rows:
@@ -65,9 +76,15 @@ for name, view in rows:
     ratio = f"{a['frame_ms'] / r['frame_ms']:.2f}" if "frame_ms" in a and "frame_ms" in r else "–"
     clip = f"{a.get('candidates_clipped', 0):.3g}" if "error" not in a else "–"
     cull = f"{a.get('candidates_culled', 0):.3g}" if "error" not in a else "–"
-    line = f"| {view} | {size} | {secs(a)} | {cpp} | {clip} | {cull} | {secs(r)} | {ratio} |"
+    off = f"{a.get('candidates_off_screen', 0):.3g}" if "error" not in a else "–"
+    line = f"| {view} | {size} | {secs(a)} | {cpp} | {clip} | {cull} | {off} | {secs(r)} | {ratio} |"
     if before:
-        line += f" {secs(J(name + '_before'))} |" if os.path.exists(os.path.join(out, name + "_before.json")) else " |"
+        if glob.glob(os.path.join(out, name + "_before.r*.json")):
+            b = J(name + "_before")
+            bcpp = f"{b['candidates'] / px:.0f}" if "candidates" in b and px else "–"
+            line += f" {secs(b)} | {bcpp} |"
+        else:
+            line += " | |"
     print(line)
 o, s = J("fighter_opaque"), J("fighter_shared_opacity")
 if "frame_ms" in o and "frame_ms" in s:

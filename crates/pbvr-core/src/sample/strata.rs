@@ -1,22 +1,25 @@
-//! Deep entries (physical mode): a cell or piece whose candidates are many and
-//! deep — more than [`DEEP`] per subpixel of its screen rectangle, so optically
-//! thick: in an opaque medium only its near part can show — is sampled as the
-//! leaves of its bisection tree instead of in one go. The tree halves the entry
-//! by `prepare::clip::bisect` (the frustum split's bisection, continuing its heap
-//! numbers), and its count by `pbvr_kernels::count::split_count` (⌊n/2⌋ per
-//! half, the odd one to a hashed half: the halves have equal volumes, so every
-//! candidate stays uniform over the entry — a stratified version of the same
-//! density). A leaf draws its candidates from its own stream
-//! (`piece_stream(ensemble, heap number)`), as a frustum piece does.
+//! Stratified entries (physical mode): a cell or piece of more than [`LEAF`]
+//! candidates that is deep (more than [`DEEP`] per subpixel of its screen
+//! rectangle: optically thick, so in an opaque medium only its near part can
+//! show), wide (over [`WIDE`] subpixels) or across a side of the screen is
+//! sampled as the leaves of its bisection tree instead of in one go. The tree
+//! halves the entry by the frustum split's bisection (`prepare::clip::
+//! longest_edge` and `halves`, continuing its heap numbers) and its count by
+//! `pbvr_kernels::count::split_count` (⌊n/2⌋ per half, the odd one to a hashed
+//! half: the halves have equal volumes, so every candidate stays uniform over
+//! the entry — a stratified draw of the same density). A leaf draws its
+//! candidates from its own stream (`piece_stream(ensemble, heap number)`), as a
+//! frustum piece does.
 //!
 //! The tree is a function of the entry, its count and the view only, never of
 //! what has been drawn, so the particles are the same with culling on or off.
-//! With culling on, the near half is visited first and a node is skipped with
-//! everything below it when it lies off screen, in tiles covered nearer than
-//! its nearest depth, or behind what the live subpixel buffer already holds
-//! over its whole rectangle (keys only fall, so a skipped particle would have
-//! lost its depth test): occlusion culling then works inside one cell, which
-//! covering tiles between depth buckets cannot.
+//! Nodes are taken nearest first; one is skipped with everything below it when
+//! it lies off screen, or (culling on) in tiles covered nearer than its nearest
+//! depth, or behind what the live subpixel buffer already holds over its whole
+//! rectangle (keys only fall, so a skipped particle would have lost its depth
+//! test): occlusion culling then works inside one cell, which covering tiles
+//! between depth buckets cannot. Parts beyond the current bucket's depth wait
+//! in that bucket's list ([`Later`]).
 
 use super::{near_limit, rect, Cull, SampleStats, Sampler, Sink};
 use crate::prepare::clip::{halves, homogeneous, longest_edge, scalars_at};
