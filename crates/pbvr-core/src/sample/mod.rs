@@ -217,12 +217,12 @@ impl Sampler<'_> {
         for b in 0..buckets.len() - 1 {
             let range = offsets[buckets[b]]..offsets[buckets[b + 1]];
             let cull = occlusion.as_ref().map(|(t, buffer)| Cull { tiles: (b > 0).then_some(&**t), buffer: *buffer });
-            let at = Bucket { index: b, later: later.as_ref() };
+            let pass = Pass { plan, offsets, ensemble, kind, cull, bucket: Bucket { index: b, later: later.as_ref() } };
             if let Some(l) = &later {
                 let waiting = std::mem::take(&mut *l.lists[b].lock().unwrap_or_else(|e| e.into_inner()));
-                st = st + self.sample_deferred(plan, ensemble, kind, &waiting, cull, at, make, done);
+                st = st + self.sample_deferred(pass, &waiting, make, done);
             }
-            st = st + self.sample_range(plan, offsets, ensemble, kind, range, cull, at, make, done);
+            st = st + self.sample_range(pass, range, make, done);
             if b + 2 < buckets.len() {
                 if let Some((t, buffer)) = occlusion.as_mut() {
                     t.update(*buffer);
@@ -234,16 +234,10 @@ impl Sampler<'_> {
 
     /// Candidates `range` of the prefix sum, in parallel chunks of [`CHUNK`] taken in order
     /// (front to back: every worker claims the next chunk, so culling sees the nearer ones).
-    #[allow(clippy::too_many_arguments)]
     fn sample_range<S: Sink>(
         &self,
-        plan: &Plan,
-        offsets: &[u64],
-        ensemble: u32,
-        kind: u8,
+        pass: Pass<'_>,
         range: std::ops::Range<u64>,
-        cull: Option<Cull<'_>>,
-        at: Bucket<'_>,
         make: &(impl Fn() -> S + Sync),
         done: &(impl Fn(S) + Sync),
     ) -> SampleStats {
@@ -261,22 +255,17 @@ impl Sampler<'_> {
                     }
                     let start = range.start + k as u64 * CHUNK;
                     let end = (start + CHUNK).min(range.end);
-                    st = st + self.sample_chunk(plan, offsets, ensemble, kind, start..end, cull, at, make, done);
+                    st = st + self.sample_chunk(pass, start..end, make, done);
                 }
             })
             .reduce(SampleStats::default, |a, b| a + b)
     }
 
     /// The parts of deep entries deferred to this bucket, in parallel groups, each into a sink.
-    #[allow(clippy::too_many_arguments)]
     fn sample_deferred<S: Sink>(
         &self,
-        plan: &Plan,
-        ensemble: u32,
-        kind: u8,
+        pass: Pass<'_>,
         waiting: &[strata::Deferred],
-        cull: Option<Cull<'_>>,
-        at: Bucket<'_>,
         make: &(impl Fn() -> S + Sync),
         done: &(impl Fn(S) + Sync),
     ) -> SampleStats {
@@ -289,14 +278,11 @@ impl Sampler<'_> {
                     return st;
                 }
                 let mut sink = make();
-                let later = at.later.map(|l| (l, at.index));
                 for d in group {
                     let i = d.entry as usize;
-                    match kind {
-                        ORTHO => {
-                            self.run_deep::<ORTHO, S>(plan, i, ensemble, d.node, d.n, cull, later, &mut sink, &mut st)
-                        }
-                        _ => self.run_deep::<PERSP, S>(plan, i, ensemble, d.node, d.n, cull, later, &mut sink, &mut st),
+                    match pass.kind {
+                        ORTHO => self.run_deep::<ORTHO, S>(pass, i, d.node, d.n, &mut sink, &mut st),
+                        _ => self.run_deep::<PERSP, S>(pass, i, d.node, d.n, &mut sink, &mut st),
                     }
                 }
                 done(sink);
@@ -306,19 +292,14 @@ impl Sampler<'_> {
     }
 
     /// Candidates `chunk` of the prefix sum into one sink.
-    #[allow(clippy::too_many_arguments)]
     fn sample_chunk<S: Sink>(
         &self,
-        plan: &Plan,
-        offsets: &[u64],
-        ensemble: u32,
-        kind: u8,
+        pass: Pass<'_>,
         chunk: std::ops::Range<u64>,
-        cull: Option<Cull<'_>>,
-        bucket: Bucket<'_>,
         make: &(impl Fn() -> S + Sync),
         done: &(impl Fn(S) + Sync),
     ) -> SampleStats {
+        let Pass { plan, offsets, ensemble, kind, cull, .. } = pass;
         let (start, end) = (chunk.start, chunk.end);
         if self.hooks.is_some_and(|h| h.control.cancelled()) {
             return SampleStats::default();
@@ -349,12 +330,9 @@ impl Sampler<'_> {
                     // A deep entry is drawn whole by the chunk holding its first candidate.
                     if at == offsets[i] {
                         let root = self.root(plan, i, e);
-                        let later = bucket.later.map(|l| (l, bucket.index));
                         match kind {
-                            ORTHO => {
-                                self.run_deep::<ORTHO, S>(plan, i, ensemble, root, n, cull, later, &mut sink, &mut st)
-                            }
-                            _ => self.run_deep::<PERSP, S>(plan, i, ensemble, root, n, cull, later, &mut sink, &mut st),
+                            ORTHO => self.run_deep::<ORTHO, S>(pass, i, root, n, &mut sink, &mut st),
+                            _ => self.run_deep::<PERSP, S>(pass, i, root, n, &mut sink, &mut st),
                         }
                     }
                 } else {
@@ -374,6 +352,18 @@ impl Sampler<'_> {
         }
         st
     }
+}
+
+/// One bucket's draw: the plan, its prefix sum, the ensemble, the acceptance rule, what
+/// culling reads, and the bucket.
+#[derive(Clone, Copy)]
+struct Pass<'p> {
+    plan: &'p Plan,
+    offsets: &'p [u64],
+    ensemble: u32,
+    kind: u8,
+    cull: Option<Cull<'p>>,
+    bucket: Bucket<'p>,
 }
 
 /// The bucket being drawn and where deferred parts of deep entries go.

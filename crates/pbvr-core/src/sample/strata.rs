@@ -21,7 +21,7 @@
 //! between depth buckets cannot. Parts beyond the current bucket's depth wait
 //! in that bucket's list ([`Later`]).
 
-use super::{near_limit, rect, Cull, SampleStats, Sampler, Sink};
+use super::{near_limit, rect, Cull, Pass, SampleStats, Sampler, Sink};
 use crate::prepare::clip::{halves, homogeneous, longest_edge, scalars_at};
 use crate::prepare::{Plan, ScreenRect, WHOLE};
 use crate::splat::pack;
@@ -195,19 +195,17 @@ impl Sampler<'_> {
     /// to this bucket): nodes are taken nearest first (by their nearest depth), so culling sees
     /// the near part of the entry drawn before it reaches the far part; with `later`, the parts
     /// lying wholly beyond bucket `bucket`'s depth wait for their own bucket.
-    #[allow(clippy::too_many_arguments)]
     pub(super) fn run_deep<const KIND: u8, S: Sink>(
         &self,
-        plan: &Plan,
+        pass: Pass<'_>,
         i: usize,
-        ensemble: u32,
         node: Node,
         n: u32,
-        cull: Option<Cull<'_>>,
-        later: Option<(&Later, usize)>,
         sink: &mut S,
         st: &mut SampleStats,
     ) {
+        let (plan, ensemble, cull) = (pass.plan, pass.ensemble, pass.cull);
+        let later = pass.bucket.later.map(|l| (l, pass.bucket.index));
         let entry = Entry {
             word: plan.word(i),
             k: plan.accept[i],
