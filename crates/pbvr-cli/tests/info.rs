@@ -48,6 +48,21 @@ fn info_json_has_every_key() {
 }
 
 #[test]
+fn repeat_reports_every_load_time() {
+    let f = format!("{DATA}/fixtures/cube_tet_legacy51_binary.vtk");
+    let o = pbvr(&["info", "--json", "--repeat", "3", &f]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let t = v["load_seconds_repeat"].as_array().unwrap();
+    assert_eq!(t.len(), 3);
+    assert!(t.iter().all(|x| x.as_f64().unwrap() > 0.0), "{t:?}");
+    assert_eq!(t[0], v["load_seconds"]);
+    assert!(pbvr(&["info", "--json", &f]).stdout.windows(6).all(|w| w != b"repeat"), "no repeat key without --repeat");
+    let o = pbvr(&["info", "--repeat", "0", &f]);
+    assert!(!o.status.success());
+}
+
+#[test]
 fn bad_file_exits_nonzero_with_one_line() {
     let o = pbvr(&["info", "--json", &format!("{DATA}/fixtures/broken_cell_index_out_of_range.vtu")]);
     assert!(!o.status.success());

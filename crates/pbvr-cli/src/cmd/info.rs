@@ -2,6 +2,9 @@
 //! tetrahedra, points, fields, bounds, volume, fixes, memory, load time); a
 //! field of several components is listed with its derived scalars (magnitude,
 //! components: the names `render --field` takes) and their ranges.
+//! `--repeat N` loads the file N times in the one process and reports each
+//! load's time too (a load benchmark without process start-up; from the second
+//! load on, the allocator hands back memory the first one already touched).
 
 use anyhow::Result;
 use pbvr_core::io::{self, Loaded};
@@ -23,6 +26,10 @@ pub struct Args {
     /// Print one JSON object on stdout instead of the summary.
     #[arg(long)]
     json: bool,
+    /// Load the file this many times in this process (1..=1000) and report every load's time
+    /// (`load_seconds_repeat` in the JSON; the rest describes the first load).
+    #[arg(long, default_value_t = 1)]
+    repeat: usize,
 }
 
 /// Loads `file`, with an indicatif bar on stderr (terminals only) after ~0.5 s.
@@ -118,9 +125,20 @@ pub fn run(a: Args) -> Result<()> {
         (Some(f), false) => f.clone(),
         (None, false) => anyhow::bail!("pbvr info needs a mesh file (or --gpu)"),
     };
+    if a.repeat == 0 || a.repeat > 1000 {
+        anyhow::bail!("--repeat must be in 1..=1000, got {}", a.repeat);
+    }
     let l = load_with_bar(&file)?;
+    let mut times = vec![l.report.load_seconds];
+    for _ in 1..a.repeat {
+        times.push(io::load(&file)?.report.load_seconds);
+    }
     if a.json {
-        println!("{}", serde_json::to_string(&to_json(&l))?);
+        let mut v = to_json(&l);
+        if a.repeat > 1 {
+            v["load_seconds_repeat"] = json!(times);
+        }
+        println!("{}", serde_json::to_string(&v)?);
         return Ok(());
     }
     let (m, r) = (&l.mesh, &l.report);
@@ -163,5 +181,10 @@ pub fn run(a: Args) -> Result<()> {
         m.memory_bytes() as f64 / m.tets.len().max(1) as f64
     );
     println!("  load time     : {:.3} s", r.load_seconds);
+    if a.repeat > 1 {
+        let [median, min, max] = pbvr_core::bench::summary(&times);
+        let label = format!("{} loads", a.repeat);
+        println!("  {label:<14}: median {median:.4} s, min {min:.4} s, max {max:.4} s");
+    }
     Ok(())
 }
