@@ -9,10 +9,20 @@
 //! `notch_stress.vtk`; VTK 9 writes 5.1 files with METADATA blocks and
 //! `%20`-escaped names. This hand-written cursor is small, checks every count against the
 //! bytes left before allocating, and names the section and line of each fault.
+//!
+//! Binary arrays are decoded straight into the mesh's types — indices to `u32`,
+//! coordinates and point data to `f32` — with the index bound, the coordinate
+//! checks, the bounds and the field ranges taken in the same pass (no `f64`/`i64`
+//! copy of the file in between), and handed to [`super::raw::build`] as
+//! [`Checked`] arrays: a file of tetrahedra only (the usual case) has its
+//! connectivity become the mesh's tetrahedra without a copy.
 
 use super::num::{self, Ty};
-use super::raw::{RawField, RawMesh};
+use super::raw::{check_point, degeneracy_bound, index_message, Checked, Conn, Ends, Measured, RawField, Sums, CHUNK};
 use crate::error::{Error, Result};
+use crate::mesh::{Aabb, Field, Location};
+use rayon::prelude::*;
+use std::mem::MaybeUninit;
 
 const KEYWORDS: &[&str] = &[
     "POINTS",
@@ -106,6 +116,44 @@ impl<'a> Cur<'a> {
         Ok(s)
     }
 
+    /// `n` values of `ty`: the bytes themselves for a binary file (decoded by the caller,
+    /// straight into its own types), parsed numbers (integers when `int`) for an ASCII one.
+    fn vals(&mut self, section: &str, n: usize, ty: Ty, int: bool) -> Result<Vals<'a>> {
+        if self.binary {
+            let sz = n.checked_mul(ty.size()).ok_or_else(|| self.err(section, "count overflow"))?;
+            return Ok(Vals::Bin(self.bytes(section, sz)?, ty));
+        }
+        Ok(if int { Vals::I(self.ints(section, n, ty)?) } else { Vals::F(self.floats(section, n, ty)?) })
+    }
+
+    /// Reads past `n` values of `ty` that are not kept (ASCII ones are still parsed, so a bad
+    /// token is refused as anywhere else).
+    fn skip(&mut self, section: &str, n: usize, ty: Ty) -> Result<()> {
+        self.vals(section, n, ty, false).map(|_| ())
+    }
+
+    /// `n` values of `ty` as point data `name` of `components` values per tuple.
+    fn field(&mut self, section: &str, name: String, components: usize, n: usize, ty: Ty) -> Result<Field> {
+        Ok(match self.vals(section, n, ty, false)? {
+            Vals::Bin(b, ty) => {
+                let r = num::to_f32_ranged(b, ty, true);
+                Field {
+                    name,
+                    location: Location::Point,
+                    components,
+                    values: r.values,
+                    min: r.min,
+                    max: r.max,
+                    nonfinite: r.nonfinite,
+                }
+            }
+            Vals::F(v) => Field::from_f64(&name, Location::Point, components, &v),
+            Vals::I(v) => {
+                Field::from_f64(&name, Location::Point, components, &v.iter().map(|&x| x as f64).collect::<Vec<_>>())
+            }
+        })
+    }
+
     fn floats(&mut self, section: &str, n: usize, ty: Ty) -> Result<Vec<f64>> {
         self.numbers(section, n, ty, num::to_f64, num::parse_f64, "a number")
     }
@@ -150,6 +198,284 @@ impl<'a> Cur<'a> {
         }
         Ok(v)
     }
+}
+
+/// The values of one array: a binary file's bytes (big-endian, of the type), or an ASCII
+/// file's numbers already parsed.
+enum Vals<'a> {
+    Bin(&'a [u8], Ty),
+    F(Vec<f64>),
+    I(Vec<i64>),
+}
+
+impl Vals<'_> {
+    /// `k` when these offsets are those of cells of `k > 0` nodes each (`0, k, 2k, ...`, the
+    /// last at most `size`), decoded on the fly.
+    fn stride(&self, size: usize) -> Option<usize> {
+        let (n, k) = match self {
+            Vals::Bin(b, ty) => {
+                (b.len() / ty.size(), *num::to_i64(b.get(ty.size()..2 * ty.size())?, *ty, true).first()?)
+            }
+            Vals::I(v) => (v.len(), *v.get(1)?),
+            Vals::F(v) => (v.len(), *v.get(1)? as i64),
+        };
+        if n < 2 || k <= 0 || ((n - 1) as u64).checked_mul(k as u64)? > size as u64 {
+            return None;
+        }
+        let ok = match self {
+            Vals::Bin(b, ty) => num::is_multiples(b, *ty, true, k),
+            _ => self.to_i64().iter().enumerate().all(|(i, &o)| o == i as i64 * k),
+        };
+        ok.then_some(k as usize)
+    }
+
+    /// Every value as i64 (a fresh vector).
+    fn to_i64(&self) -> Vec<i64> {
+        match self {
+            Vals::Bin(b, ty) => num::to_i64(b, *ty, true),
+            Vals::I(v) => v.clone(),
+            Vals::F(v) => v.iter().map(|&x| x as i64).collect(),
+        }
+    }
+}
+
+/// Where the connectivity was read, to read it again for the message when an index turns
+/// out to be past the points (the fast decode keeps only the largest index).
+#[derive(Clone, Copy)]
+enum ConnAt {
+    /// 5.1 `CONNECTIVITY`: `size` values of `ty` at byte `pos`.
+    Flat { pos: usize, size: usize, ty: Ty },
+    /// Old `CELLS n size`: `size` int values at byte `pos`, a count before each cell's indices.
+    Counted { pos: usize, n: usize, size: usize },
+}
+
+/// Old-layout cell lists (a count, then that many indices, per cell) read into a
+/// connectivity and the end of each cell; the largest index as [`num::to_u32`] gives it.
+fn counted_cells(c: &Cur, v: &[i64], n: usize, size: usize) -> Result<(Conn, Vec<usize>, u64)> {
+    let mut offsets = Vec::with_capacity(n.min(size));
+    let (mut i, mut total) = (0usize, 0usize);
+    for cell in 0..n {
+        let k = *v.get(i).ok_or_else(|| c.err("CELLS", format!("cell {cell}: list ends early")))?;
+        if k < 0 || i + 1 + k as usize > v.len() {
+            return Err(c.err("CELLS", format!("cell {cell}: bad node count {k}")));
+        }
+        total += k as usize;
+        offsets.push(total);
+        i += 1 + k as usize;
+    }
+    if i != size {
+        return Err(c.err("CELLS", format!("size {size} but the cell lists take {i} values")));
+    }
+    let mut conn = Conn::zeroed(total);
+    let (mut max, mut start) = (0u64, 0usize);
+    let out = conn.as_mut_slice();
+    for (cell, &end) in offsets.iter().enumerate() {
+        // Cell `cell`'s indices follow its count, after the `cell` counts before it.
+        let from = start + cell + 1;
+        for (o, &x) in out[start..end].iter_mut().zip(&v[from..from + end - start]) {
+            max = max.max(x as u64);
+            *o = x as u32;
+        }
+        start = end;
+    }
+    Ok((conn, offsets, max))
+}
+
+/// `n` cells of four indices each, records of `rec` bytes in `b` that `quad` decodes (as i64;
+/// `None`: the record is not one of four indices), decoded in parallel chunks of [`CHUNK`]
+/// cells into a connectivity and, when the points are at hand (`pts` with their
+/// [`degeneracy_bound`]), measured as tetrahedra in the same pass — a guess made before the
+/// cell types are read, used by [`super::raw::build`] only if they are all tetrahedra. Returns
+/// the connectivity, the volumes (None when not measured, or when an index is past the points)
+/// and the largest index (as [`num::to_u32`] gives it), or `None` when a record is not four
+/// indices.
+fn quads(
+    b: &[u8],
+    rec: usize,
+    quad: impl Fn(&[u8]) -> Option<[i64; 4]> + Sync,
+    pts: Option<(&[[f32; 3]], f64)>,
+) -> Option<(Conn, Option<Measured>, u64)> {
+    let n = b.len() / rec;
+    let b = &b[..n * rec];
+    // Written below without being zeroed first (the decode is the first write).
+    let mut tets: Vec<[u32; 4]> = Vec::with_capacity(n);
+    let mut vol: Vec<f32> = Vec::with_capacity(if pts.is_some() { n } else { 0 });
+    let (p, b3) = pts.unwrap_or((&[], 0.0));
+    let np = p.len() as u64;
+    let measuring = pts.is_some();
+    let run = |b: &[u8], ts: &mut [MaybeUninit<[u32; 4]>], vs: &mut [MaybeUninit<f32>]| {
+        let (mut max, mut sums, mut inside) = (0u64, Sums::default(), true);
+        for (j, (r, t)) in b.chunks_exact(rec).zip(ts.iter_mut()).enumerate() {
+            num::prefetch(r, num::AHEAD);
+            let q = quad(r)?;
+            let m = (q[0] as u64).max(q[1] as u64).max(q[2] as u64).max(q[3] as u64);
+            max = max.max(m);
+            let q = [q[0] as u32, q[1] as u32, q[2] as u32, q[3] as u32];
+            t.write(q);
+            if measuring {
+                inside &= m < np;
+                vs[j].write(if m < np { sums.add(q, p, b3) } else { f32::NAN });
+            }
+        }
+        Some((max, inside.then_some(sums)))
+    };
+    let parts: Vec<(u64, Option<Sums>)> = {
+        let bs = b.par_chunks(CHUNK * rec);
+        let ts = tets.spare_capacity_mut()[..n].par_chunks_mut(CHUNK);
+        if measuring {
+            let vs = vol.spare_capacity_mut()[..n].par_chunks_mut(CHUNK);
+            bs.zip(ts).zip(vs).map(|((b, t), v)| run(b, t, v)).collect::<Option<_>>()?
+        } else {
+            bs.zip(ts).map(|(b, t)| run(b, t, &mut [])).collect::<Option<_>>()?
+        }
+    };
+    // SAFETY: `b` holds exactly `n` records and its chunks pair up with the chunks of the `n`
+    // spare elements (both of CHUNK records/elements, the last ones shorter alike); every run
+    // returned Some, which it does only after writing one tetrahedron (and, when measuring,
+    // one volume) per record of its chunk: all `n` elements of both are initialised.
+    unsafe {
+        tets.set_len(n);
+        if measuring {
+            vol.set_len(n);
+        }
+    }
+    let max = parts.iter().map(|p| p.0).max().unwrap_or(0);
+    let measured = match parts.iter().map(|p| p.1).collect::<Option<Vec<_>>>() {
+        Some(ps) if measuring => Some(Measured::from_parts(vol, &ps)),
+        _ => None,
+    };
+    Some((Conn::from_quads(tets), measured, max))
+}
+
+/// Points checked ([`check_point`]), converted and bounded as they are decoded (in parallel
+/// for a binary file); the message refusing the first bad one otherwise.
+fn points_of(v: &Vals) -> std::result::Result<(Vec<[f32; 3]>, Aabb), String> {
+    /// What a run of points saw: their box (in f32, exact in f64) and the first bad one.
+    struct Seen {
+        lo: [f32; 3],
+        hi: [f32; 3],
+        bad: Option<String>,
+    }
+    impl Seen {
+        fn new() -> Seen {
+            Seen { lo: [f32::INFINITY; 3], hi: [f32::NEG_INFINITY; 3], bad: None }
+        }
+        #[inline(always)]
+        fn add(&mut self, i: usize, p: [f64; 3]) -> [f32; 3] {
+            match check_point(i, p) {
+                Ok(q) => {
+                    for k in 0..3 {
+                        self.lo[k] = self.lo[k].min(q[k]);
+                        self.hi[k] = self.hi[k].max(q[k]);
+                    }
+                    q
+                }
+                Err(m) => {
+                    self.bad.get_or_insert(m);
+                    [0.0; 3]
+                }
+            }
+        }
+    }
+    struct Points;
+    impl num::Visit for Points {
+        type Out = (Vec<[f32; 3]>, Vec<Seen>);
+        fn run<T: num::Num, const BE: bool>(self, b: &[u8]) -> Self::Out {
+            let s = T::SIZE;
+            num::records(b, 3 * s, Seen::new, |seen, i, r| {
+                let g = |k: usize| T::get::<BE>(&r[k * s..(k + 1) * s]).f64();
+                seen.add(i, [g(0), g(1), g(2)])
+            })
+        }
+    }
+    let (pts, parts) = match v {
+        Vals::Bin(b, ty) => num::visit(b, *ty, true, Points),
+        Vals::F(v) => {
+            let mut seen = Seen::new();
+            let pts = v.chunks_exact(3).enumerate().map(|(i, p)| seen.add(i, [p[0], p[1], p[2]])).collect();
+            (pts, vec![seen])
+        }
+        Vals::I(v) => {
+            let mut seen = Seen::new();
+            let pts = v.chunks_exact(3).enumerate().map(|(i, p)| seen.add(i, [p[0] as f64, p[1] as f64, p[2] as f64]));
+            (pts.collect(), vec![seen])
+        }
+    };
+    let (mut lo, mut hi) = ([f32::INFINITY; 3], [f32::NEG_INFINITY; 3]);
+    for p in parts {
+        if let Some(m) = p.bad {
+            return Err(m);
+        }
+        for k in 0..3 {
+            lo[k] = lo[k].min(p.lo[k]);
+            hi[k] = hi[k].max(p.hi[k]);
+        }
+    }
+    // (No points: ±inf, the empty box.)
+    Ok((pts, Aabb { min: lo.map(|x| x as f64), max: hi.map(|x| x as f64) }))
+}
+
+/// [`quads`] over a 5.1 `CONNECTIVITY` of four-node cells (the visitor of its type).
+struct FlatQuads<'p> {
+    pts: Option<(&'p [[f32; 3]], f64)>,
+}
+
+impl num::Visit for FlatQuads<'_> {
+    type Out = (Conn, Option<Measured>, u64);
+    fn run<T: num::Num, const BE: bool>(self, b: &[u8]) -> Self::Out {
+        let s = T::SIZE;
+        let quad = |r: &[u8]| {
+            Some([
+                T::get::<BE>(&r[..s]).i64(),
+                T::get::<BE>(&r[s..2 * s]).i64(),
+                T::get::<BE>(&r[2 * s..3 * s]).i64(),
+                T::get::<BE>(&r[3 * s..]).i64(),
+            ])
+        };
+        quads(b, 4 * s, quad, self.pts).expect("every record of a flat connectivity is four indices")
+    }
+}
+
+/// A record of old-layout lists of four-node cells (five big-endian ints: a count and the
+/// indices); `None` when its count is not 4.
+fn counted_quad(r: &[u8]) -> Option<[i64; 4]> {
+    let int = |j: usize| i32::from_be_bytes([r[4 * j], r[4 * j + 1], r[4 * j + 2], r[4 * j + 3]]) as i64;
+    (int(0) == 4).then(|| [int(1), int(2), int(3), int(4)])
+}
+
+/// Old-layout cell lists of a binary file when every cell has `k` nodes (`b` holds `n`
+/// records of a big-endian int count `k` and `k` int indices), decoded in parallel; `None`
+/// when a count differs (the caller then reads the lists one by one).
+fn counted_uniform(b: &[u8], n: usize, k: usize) -> Option<(Conn, u64)> {
+    let rec = 4 * (k + 1);
+    if b.len() != n.checked_mul(rec)? {
+        return None;
+    }
+    let mut conn = Conn::zeroed(n * k);
+    const CELLS: usize = 1 << 15;
+    let run = |(b, o): (&[u8], &mut [u32])| -> Option<u64> {
+        let mut max = 0u64;
+        for (r, o) in b.chunks_exact(rec).zip(o.chunks_exact_mut(k.max(1))) {
+            if i32::from_be_bytes([r[0], r[1], r[2], r[3]]) as i64 != k as i64 {
+                return None;
+            }
+            for (x, o) in r[4..].chunks_exact(4).zip(o) {
+                let v = i32::from_be_bytes([x[0], x[1], x[2], x[3]]) as i64;
+                max = max.max(v as u64);
+                *o = v as u32;
+            }
+        }
+        Some(max)
+    };
+    let max = if k == 0 {
+        b.chunks_exact(4).all(|r| r == [0, 0, 0, 0]).then_some(0)?
+    } else {
+        b.par_chunks(CELLS * rec)
+            .zip(conn.as_mut_slice().par_chunks_mut(CELLS * k))
+            .map(run)
+            .try_reduce(|| 0, |a, b| Some(a.max(b)))?
+    };
+    Some((conn, max))
 }
 
 /// The first legacy keyword that starts a line (`\nKEYWORD `) inside `s`, if any.
@@ -214,8 +540,9 @@ enum Target {
     Cell(usize),
 }
 
-/// Reads a legacy VTK file into a [`RawMesh`] and a format description.
-pub fn read(file: &str, bytes: &[u8]) -> Result<(RawMesh, String)> {
+/// Reads a legacy VTK file into [`Checked`] arrays (indices in range, coordinates finite and
+/// within f32, point data converted with its ranges) and a format description.
+pub fn read(file: &str, bytes: &[u8]) -> Result<(Checked, String)> {
     let mut c = Cur { b: bytes, pos: 0, file, binary: false };
     let magic = c.line().unwrap_or_default();
     let magic_s = String::from_utf8_lossy(magic).trim().to_string();
@@ -239,11 +566,12 @@ pub fn read(file: &str, bytes: &[u8]) -> Result<(RawMesh, String)> {
     if !ds[1].eq_ignore_ascii_case("UNSTRUCTURED_GRID") {
         return Err(c.err("DATASET", format!("DATASET {} is not supported (UNSTRUCTURED_GRID only)", ds[1])));
     }
-    let mut raw = RawMesh { file: file.into(), ..RawMesh::default() };
-    let mut have_points = false;
-    let mut have_cells = false;
+    let mut points: Option<(Vec<[f32; 3]>, Aabb)> = None;
+    let mut cells: Option<(Conn, Ends, u64, ConnAt, Option<Measured>)> = None;
+    let mut types: Option<Vec<u8>> = None;
+    let mut point_fields: Vec<Field> = Vec::new();
+    let mut cell_fields: Vec<RawField> = Vec::new();
     let mut ncells_decl = 0usize;
-    let mut have_types = false;
     let mut target = Target::None;
     let ty_of =
         |c: &Cur, sec: &str, s: &str| Ty::from_legacy(s).ok_or_else(|| c.err(sec, format!("unknown data type '{s}'")));
@@ -257,9 +585,13 @@ pub fn read(file: &str, bytes: &[u8]) -> Result<(RawMesh, String)> {
             "POINTS" => {
                 let n = count(&c, "POINTS", w.get(1))?;
                 let ty = ty_of(&c, "POINTS", w.get(2).map(String::as_str).unwrap_or("float"))?;
-                let v = c.floats("POINTS", n.checked_mul(3).ok_or_else(|| c.err("POINTS", "count overflow"))?, ty)?;
-                raw.points = v.chunks_exact(3).map(|p| [p[0], p[1], p[2]]).collect();
-                have_points = true;
+                let v =
+                    c.vals("POINTS", n.checked_mul(3).ok_or_else(|| c.err("POINTS", "count overflow"))?, ty, false)?;
+                points = Some(points_of(&v).map_err(|m| c.err("POINTS", m))?);
+                if let Some(cells) = cells.as_mut() {
+                    // Volumes taken with earlier points no longer hold.
+                    cells.4 = None;
+                }
             }
             "CELLS" => {
                 let n = count(&c, "CELLS", w.get(1))?;
@@ -267,58 +599,115 @@ pub fn read(file: &str, bytes: &[u8]) -> Result<(RawMesh, String)> {
                 if c.peek_word().is_some_and(|t| t.eq_ignore_ascii_case(b"OFFSETS")) {
                     let lo = words(c.line().unwrap_or_default());
                     let ty = ty_of(&c, "OFFSETS", lo.get(1).map(String::as_str).unwrap_or("vtktypeint64"))?;
-                    let offs = c.ints("OFFSETS", n, ty)?;
+                    let offs = c.vals("OFFSETS", n, ty, true)?;
                     let lc = words(c.line().unwrap_or_default());
                     if !lc.first().is_some_and(|s| s.eq_ignore_ascii_case("CONNECTIVITY")) {
                         return Err(c.err("CONNECTIVITY", "expected CONNECTIVITY after OFFSETS"));
                     }
                     let ty = ty_of(&c, "CONNECTIVITY", lc.get(1).map(String::as_str).unwrap_or("vtktypeint64"))?;
-                    raw.connectivity = c.ints("CONNECTIVITY", size, ty)?;
-                    if offs.first().is_some_and(|&o| o != 0) {
-                        return Err(c.err("OFFSETS", "the first offset is not 0"));
-                    }
-                    let mut prev = 0i64;
-                    raw.offsets.reserve(offs.len().saturating_sub(1));
-                    for (i, &o) in offs.iter().enumerate().skip(1) {
-                        if o < prev || o as u64 > size as u64 {
-                            return Err(c.err("OFFSETS", format!("offset {i} = {o} out of order or past {size}")));
+                    // Offsets: equal cells (the usual tetrahedra) are recognised without a copy.
+                    let ends = match offs.stride(size) {
+                        Some(k) => Ends::Stride(k),
+                        None => {
+                            let offs = offs.to_i64();
+                            if offs.first().is_some_and(|&o| o != 0) {
+                                return Err(c.err("OFFSETS", "the first offset is not 0"));
+                            }
+                            let mut prev = 0i64;
+                            let mut list = Vec::with_capacity(offs.len().saturating_sub(1));
+                            for (i, &o) in offs.iter().enumerate().skip(1) {
+                                if o < prev || o as u64 > size as u64 {
+                                    return Err(
+                                        c.err("OFFSETS", format!("offset {i} = {o} out of order or past {size}"))
+                                    );
+                                }
+                                prev = o;
+                                list.push(o as usize);
+                            }
+                            Ends::List(list)
                         }
-                        prev = o;
-                        raw.offsets.push(o as usize);
-                    }
-                    ncells_decl = n.saturating_sub(1);
+                    };
+                    let at = ConnAt::Flat { pos: c.pos, size, ty };
+                    let nc = n.saturating_sub(1);
+                    let pts = points.as_ref().map(|(p, b)| (p.as_slice(), degeneracy_bound(b)));
+                    let (conn, measured, max) = match c.vals("CONNECTIVITY", size, ty, true)? {
+                        Vals::Bin(b, ty) if matches!(ends, Ends::Stride(4)) && size == 4 * nc => {
+                            num::visit(b, ty, true, FlatQuads { pts })
+                        }
+                        Vals::Bin(b, ty) => {
+                            let mut conn = Conn::zeroed(size);
+                            let max = num::to_u32(b, ty, true, conn.as_mut_slice());
+                            (conn, None, max)
+                        }
+                        v => {
+                            let v = v.to_i64();
+                            let mut conn = Conn::zeroed(v.len());
+                            let mut max = 0u64;
+                            for (o, &x) in conn.as_mut_slice().iter_mut().zip(&v) {
+                                max = max.max(x as u64);
+                                *o = x as u32;
+                            }
+                            (conn, None, max)
+                        }
+                    };
+                    cells = Some((conn, ends, max, at, measured));
+                    ncells_decl = nc;
                 } else {
-                    let v = c.ints("CELLS", size, Ty::I32)?;
-                    let mut i = 0usize;
-                    raw.offsets = Vec::with_capacity(n.min(size));
-                    raw.connectivity = Vec::with_capacity(size.saturating_sub(n));
-                    for cell in 0..n {
-                        let k = *v.get(i).ok_or_else(|| c.err("CELLS", format!("cell {cell}: list ends early")))?;
-                        if k < 0 || i + 1 + k as usize > v.len() {
-                            return Err(c.err("CELLS", format!("cell {cell}: bad node count {k}")));
+                    let at = ConnAt::Counted { pos: c.pos, n, size };
+                    let pts = points.as_ref().map(|(p, b)| (p.as_slice(), degeneracy_bound(b)));
+                    let v = c.vals("CELLS", size, Ty::I32, true)?;
+                    // Every cell with the same node count (a file of tetrahedra): decoded in
+                    // parallel with no intermediate (tetrahedra measured as they are decoded);
+                    // otherwise the lists one by one.
+                    let fast = match &v {
+                        Vals::Bin(b, _) if n > 0 && size == 5 * n => quads(b, 20, counted_quad, pts)
+                            .map(|(conn, measured, max)| (conn, Ends::Stride(4), max, measured)),
+                        Vals::Bin(b, _) if n > 0 && size >= n && size % n == 0 => {
+                            let k = size / n - 1;
+                            counted_uniform(b, n, k).map(|(conn, max)| (conn, Ends::Stride(k), max, None))
                         }
-                        raw.connectivity.extend_from_slice(&v[i + 1..i + 1 + k as usize]);
-                        raw.offsets.push(raw.connectivity.len());
-                        i += 1 + k as usize;
-                    }
-                    if i != size {
-                        return Err(c.err("CELLS", format!("size {size} but the cell lists take {i} values")));
-                    }
+                        _ => None,
+                    };
+                    let (conn, ends, max, measured) = match fast {
+                        Some(f) => f,
+                        None => {
+                            let (conn, offsets, max) = counted_cells(&c, &v.to_i64(), n, size)?;
+                            (conn, Ends::List(offsets), max, None)
+                        }
+                    };
+                    cells = Some((conn, ends, max, at, measured));
                     ncells_decl = n;
                 }
-                have_cells = true;
             }
             "CELL_TYPES" => {
                 let n = count(&c, "CELL_TYPES", w.get(1))?;
-                let v = c.ints("CELL_TYPES", n, Ty::I32)?;
-                raw.types = Vec::with_capacity(n);
-                for (i, &t) in v.iter().enumerate() {
-                    if !(0..=255).contains(&t) {
-                        return Err(c.err("CELL_TYPES", format!("cell {i}: bad type {t}")));
+                let v = c.vals("CELL_TYPES", n, Ty::I32, true)?;
+                // Converted in one branch-free pass; the first bad code found again for the message.
+                let (t, bad): (Vec<u8>, bool) = match &v {
+                    Vals::Bin(b, _) => {
+                        let (t, bad) = num::records(
+                            b,
+                            4,
+                            || false,
+                            |bad, _, r| {
+                                let x = i32::from_be_bytes([r[0], r[1], r[2], r[3]]);
+                                *bad |= !(0..=255).contains(&x);
+                                x as u8
+                            },
+                        );
+                        (t, bad.contains(&true))
                     }
-                    raw.types.push(t as u8);
+                    v => {
+                        let v = v.to_i64();
+                        (v.iter().map(|&x| x as u8).collect(), v.iter().any(|x| !(0..=255).contains(x)))
+                    }
+                };
+                if bad {
+                    let (i, x) =
+                        v.to_i64().into_iter().enumerate().find(|(_, x)| !(0..=255).contains(x)).unwrap_or_default();
+                    return Err(c.err("CELL_TYPES", format!("cell {i}: bad type {x}")));
                 }
-                have_types = true;
+                types = Some(t);
             }
             "POINT_DATA" => target = Target::Point(count(&c, "POINT_DATA", w.get(1))?),
             "CELL_DATA" => target = Target::Cell(count(&c, "CELL_DATA", w.get(1))?),
@@ -348,8 +737,13 @@ pub fn read(file: &str, bytes: &[u8]) -> Result<(RawMesh, String)> {
                 if kw == "SCALARS" && c.peek_word().is_some_and(|t| t.eq_ignore_ascii_case(b"LOOKUP_TABLE")) {
                     c.line();
                 }
-                let values = c.floats(&format!("{kw} {name}"), n.saturating_mul(comps), ty)?;
-                push_field(&mut raw, target, RawField { name, components: comps, values });
+                let sec = format!("{kw} {name}");
+                if let Target::Point(_) = target {
+                    point_fields.push(c.field(&sec, name, comps, n.saturating_mul(comps), ty)?);
+                } else {
+                    let values = c.floats(&sec, n.saturating_mul(comps), ty)?;
+                    cell_fields.push(RawField { name, components: comps, values });
+                }
             }
             "COLOR_SCALARS" => {
                 let n = match target {
@@ -358,12 +752,12 @@ pub fn read(file: &str, bytes: &[u8]) -> Result<(RawMesh, String)> {
                 };
                 let k = count(&c, "COLOR_SCALARS", w.get(2))?;
                 let ty = if c.binary { Ty::U8 } else { Ty::F32 };
-                c.floats("COLOR_SCALARS", n.saturating_mul(k), ty)?;
+                c.skip("COLOR_SCALARS", n.saturating_mul(k), ty)?;
             }
             "LOOKUP_TABLE" => {
                 let k = count(&c, "LOOKUP_TABLE", w.get(2))?;
                 let ty = if c.binary { Ty::U8 } else { Ty::F32 };
-                c.floats("LOOKUP_TABLE", k.saturating_mul(4), ty)?;
+                c.skip("LOOKUP_TABLE", k.saturating_mul(4), ty)?;
             }
             "FIELD" => {
                 let na = count(&c, "FIELD", w.get(2))?;
@@ -381,14 +775,14 @@ pub fn read(file: &str, bytes: &[u8]) -> Result<(RawMesh, String)> {
                         return Err(c.err("FIELD", format!("array {name}: 0 components")));
                     }
                     let sec = format!("FIELD {name}");
-                    let values =
-                        c.floats(&sec, comps.checked_mul(tuples).ok_or_else(|| c.err(&sec, "count overflow"))?, ty)?;
-                    let matches = match target {
-                        Target::Point(n) | Target::Cell(n) => n == tuples,
-                        Target::None => false,
-                    };
-                    if matches {
-                        push_field(&mut raw, target, RawField { name, components: comps, values });
+                    let n = comps.checked_mul(tuples).ok_or_else(|| c.err(&sec, "count overflow"))?;
+                    match target {
+                        Target::Point(t) if t == tuples => point_fields.push(c.field(&sec, name, comps, n, ty)?),
+                        Target::Cell(t) if t == tuples => {
+                            let values = c.floats(&sec, n, ty)?;
+                            cell_fields.push(RawField { name, components: comps, values });
+                        }
+                        _ => c.skip(&sec, n, ty)?,
                     }
                 }
             }
@@ -399,7 +793,7 @@ pub fn read(file: &str, bytes: &[u8]) -> Result<(RawMesh, String)> {
                     Target::None => 0,
                 };
                 let ty = ty_of(&c, &kw, w.get(2).map(String::as_str).unwrap_or("int"))?;
-                c.floats(&kw, n, ty)?;
+                c.skip(&kw, n, ty)?;
             }
             _ => {
                 let shown: String = String::from_utf8_lossy(&l[..l.len().min(40)]).into_owned();
@@ -408,34 +802,85 @@ pub fn read(file: &str, bytes: &[u8]) -> Result<(RawMesh, String)> {
             }
         }
     }
-    if !have_points {
+    let Some((points, bounds)) = points else {
         return Err(c.err("POINTS", "missing section: no POINTS"));
-    }
-    if !have_cells || !have_types {
+    };
+    let (Some((conn, ends, max, at, measured)), Some(types)) = (cells, types) else {
         return Err(c.err("CELLS", "missing section: no CELLS/CELL_TYPES"));
+    };
+    if types.len() != ncells_decl {
+        return Err(c.err("CELL_TYPES", format!("{} cell types for {ncells_decl} cells", types.len())));
     }
-    if raw.types.len() != ncells_decl {
-        return Err(c.err("CELL_TYPES", format!("{} cell types for {ncells_decl} cells", raw.types.len())));
+    let np = points.len();
+    if max >= np as u64 {
+        return Err(index_error(&mut c, at, &ends, np));
     }
-    for (loc, fields, n) in
-        [("POINT_DATA", &raw.point_fields, raw.points.len()), ("CELL_DATA", &raw.cell_fields, raw.types.len())]
-    {
-        if let Some(f) = fields.iter().find(|f| f.values.len() != n * f.components) {
-            return Err(c.err(
-                loc,
-                format!("wrong array length: '{}' has {} tuples, the mesh {n}", f.name, f.values.len() / f.components),
-            ));
+    let nc = types.len();
+    let wrong = |n: usize, (name, len, k): (&String, usize, usize)| (len != n * k).then(|| (name.clone(), len / k));
+    let bad_point = point_fields.iter().find_map(|f| wrong(np, (&f.name, f.values.len(), f.components)));
+    let bad_cell = cell_fields.iter().find_map(|f| wrong(nc, (&f.name, f.values.len(), f.components)));
+    for (loc, n, found) in [("POINT_DATA", np, bad_point), ("CELL_DATA", nc, bad_cell)] {
+        if let Some((name, tuples)) = found {
+            return Err(c.err(loc, format!("wrong array length: '{name}' has {tuples} tuples, the mesh {n}")));
         }
     }
     let fmt = format!("legacy VTK {version} {}", if c.binary { "BINARY" } else { "ASCII" });
-    Ok((raw, fmt))
+    let checked = Checked {
+        points,
+        bounds,
+        conn,
+        ends,
+        types,
+        point_fields,
+        cell_fields,
+        measured,
+        notes: Vec::new(),
+        file: file.into(),
+    };
+    Ok((checked, fmt))
 }
 
-fn push_field(raw: &mut RawMesh, t: Target, f: RawField) {
-    match t {
-        Target::Point(_) => raw.point_fields.push(f),
-        Target::Cell(_) => raw.cell_fields.push(f),
-        Target::None => {}
+/// The refusal of a connectivity with an index outside `0..np`: the cell list is read again
+/// as it is in the file (the fast decode keeps only the largest index), to name the first
+/// such index, its cell and its value.
+fn index_error(c: &mut Cur, at: ConnAt, ends: &Ends, np: usize) -> Error {
+    let bad = |v: i64| v < 0 || v as u64 >= np as u64;
+    let (section, pos, found) = match at {
+        ConnAt::Flat { pos, size, ty } => {
+            c.pos = pos;
+            let found = c.vals("CONNECTIVITY", size, ty, true).ok().and_then(|v| {
+                let v = v.to_i64();
+                let i = v.iter().position(|&x| bad(x))?;
+                let cell = match ends {
+                    Ends::Stride(k) => i / k,
+                    Ends::List(offsets) => offsets.partition_point(|&e| e <= i),
+                };
+                Some((cell, v[i]))
+            });
+            ("CONNECTIVITY", pos, found)
+        }
+        ConnAt::Counted { pos, n, size } => {
+            c.pos = pos;
+            let found = c.vals("CELLS", size, Ty::I32, true).ok().and_then(|v| {
+                let v = v.to_i64();
+                let mut i = 0usize;
+                for cell in 0..n {
+                    let k = usize::try_from(*v.get(i)?).ok()?;
+                    if let Some(&x) = v.get(i + 1..i + 1 + k)?.iter().find(|&&x| bad(x)) {
+                        return Some((cell, x));
+                    }
+                    i += 1 + k;
+                }
+                None
+            });
+            ("CELLS", pos, found)
+        }
+    };
+    // The message's line is that of the cell list.
+    c.pos = pos;
+    match found {
+        Some((cell, v)) => c.err(section, index_message(cell, v, np)),
+        None => c.err(section, format!("cell index out of range: an index is past the {np} points")),
     }
 }
 

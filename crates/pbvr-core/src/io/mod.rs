@@ -1,8 +1,10 @@
 //! Loading: turns a user's file into a validated tetrahedral [`Mesh`] plus a
 //! [`LoadReport`] of what was read, split, fixed or dropped. The reader is
 //! chosen by content sniffing first (`# vtk DataFile`, `<VTKFile`,
-//! `$MeshFormat`), then by extension; every reader produces a [`raw::RawMesh`]
-//! that [`raw::assemble`] validates and splits.
+//! `$MeshFormat`), then by extension; the VTU and Gmsh readers produce a
+//! [`raw::RawMesh`] that [`raw::assemble`] validates and splits, the legacy
+//! reader checks while it decodes and hands its arrays to the same split
+//! ([`raw::build`]) directly.
 
 mod gmsh;
 mod legacy;
@@ -141,7 +143,7 @@ impl FileBytes {
             // SAFETY: the map is read-only and lives only for this load; a file truncated by
             // another process meanwhile is outside what a loader can guard against (as for
             // any mmap-based reader); the common case, a file that is not modified, is sound.
-            if let Ok(m) = unsafe { memmap2::Mmap::map(&f) } {
+            if let Ok(m) = unsafe { memmap2::MmapOptions::new().populate().map(&f) } {
                 return Ok(FileBytes::Mapped(m));
             }
         }
@@ -188,8 +190,11 @@ pub fn load_bytes(path: &Path, bytes: &[u8], progress: &dyn Fn(f64)) -> Result<L
     })?;
     let (raw, format, series) = match fmt {
         Format::Legacy => {
-            let (r, f) = legacy::read(&file, bytes)?;
-            (r, f, None)
+            // Checked while decoded: straight to the split, no RawMesh in between.
+            let (a, f) = legacy::read(&file, bytes)?;
+            let mut l = raw::build(a)?;
+            l.report.format = f;
+            return Ok(l);
         }
         Format::Vtu => (vtu::read_vtu_bytes(&file, bytes, progress)?, "VTU".to_string(), None),
         Format::Pvtu => (vtu::read_pvtu(path, bytes, progress)?, "PVTU".to_string(), None),

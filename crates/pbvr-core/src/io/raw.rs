@@ -2,6 +2,12 @@
 //! and `assemble`, which turns it into a validated tetrahedral [`Mesh`]: index
 //! and coordinate checks, consistent splitting of every volume cell into
 //! tetrahedra, orientation fix, zero-volume drop, cell data copied per piece.
+//! `assemble` is two steps: `check` (indices, coordinates → f32 points, bounds,
+//! `u32` connectivity, point data → fields) and `build` (cell structure, split,
+//! orient, measure). A reader that checks while it decodes (the legacy one)
+//! hands `build` its [`Checked`] arrays directly. A mesh of tetrahedra only keeps
+//! its connectivity as the mesh's tetrahedra (no copy) and is measured in place,
+//! or not at all when the reader already measured it while decoding.
 //!
 //! Splitting is conforming across neighbours: a quad face is cut by the
 //! diagonal through its smallest *global* point index, and each cell is coned
@@ -275,172 +281,506 @@ fn global_ids(file: &str, f: &RawField, source: &[u32], split: &[bool]) -> Resul
     Ok(ids)
 }
 
+/// Point indices of all cells, concatenated, kept in groups of four (the last group padded
+/// with zeros): when every cell is a tetrahedron the groups are the mesh's tetrahedra, handed
+/// over without a copy.
+#[derive(Clone, Debug, Default)]
+pub(crate) struct Conn {
+    quads: Vec<[u32; 4]>,
+    len: usize,
+}
+
+impl Conn {
+    /// `len` zero indices (memory from the allocator's zeroed pages, touched when written).
+    pub(crate) fn zeroed(len: usize) -> Conn {
+        Conn { quads: vec![[0; 4]; len.div_ceil(4)], len }
+    }
+
+    /// The indices.
+    pub(crate) fn as_slice(&self) -> &[u32] {
+        &self.quads.as_flattened()[..self.len]
+    }
+
+    /// The indices, to fill.
+    pub(crate) fn as_mut_slice(&mut self) -> &mut [u32] {
+        &mut self.quads.as_flattened_mut()[..self.len]
+    }
+
+    /// Tetrahedra (or any cells of four nodes) as a connectivity.
+    pub(crate) fn from_quads(quads: Vec<[u32; 4]>) -> Conn {
+        Conn { len: 4 * quads.len(), quads }
+    }
+
+    /// Count of indices.
+    pub(crate) fn len(&self) -> usize {
+        self.len
+    }
+}
+
+/// Where each cell ends in the connectivity.
+#[derive(Clone, Debug)]
+pub(crate) enum Ends {
+    /// Every cell has this many nodes (cell `c` ends at `(c + 1) * k`).
+    Stride(usize),
+    /// One past the last index of each cell, as [`RawMesh::offsets`].
+    List(Vec<usize>),
+}
+
+impl Ends {
+    /// `offsets` as given, or [`Ends::Stride`] when they are those of equal cells.
+    pub(crate) fn from_offsets(offsets: Vec<usize>) -> Ends {
+        let k = offsets.first().copied().unwrap_or(0);
+        if k > 0 && offsets.iter().enumerate().all(|(i, &e)| Some(e) == (i + 1).checked_mul(k)) {
+            Ends::Stride(k)
+        } else {
+            Ends::List(offsets)
+        }
+    }
+
+    /// The connectivity range of cell `c`.
+    fn range(&self, c: usize) -> std::ops::Range<usize> {
+        match self {
+            Ends::Stride(k) => c * k..(c + 1) * k,
+            Ends::List(v) => (if c == 0 { 0 } else { v[c - 1] })..v[c],
+        }
+    }
+}
+
+/// A reader's arrays once indices and coordinates are checked and converted to the mesh's
+/// types: what [`build`] splits, orients and measures. A reader that checks while it decodes
+/// (the legacy one) produces this directly; [`assemble`] makes it from a [`RawMesh`].
+pub(crate) struct Checked {
+    /// Finite coordinates that fit f32, converted.
+    pub points: Vec<[f32; 3]>,
+    /// Bounding box of `points`.
+    pub bounds: Aabb,
+    /// Point indices of all cells, every one below `points.len()`.
+    pub conn: Conn,
+    /// Where each cell ends in `conn` (checked by [`build`]).
+    pub ends: Ends,
+    /// VTK cell type code of each cell.
+    pub types: Vec<u8>,
+    /// Point data, converted, with its ranges (lengths checked by [`build`]).
+    pub point_fields: Vec<Field>,
+    /// Cell data (one tuple per original cell), as read.
+    pub cell_fields: Vec<RawField>,
+    /// Volumes a reader took while decoding `conn` as tetrahedra (before it knew the cell
+    /// types), with [`Sums::add`] over chunks of [`CHUNK`] cells; used when every cell is a
+    /// tetrahedron, measured here otherwise.
+    pub measured: Option<Measured>,
+    /// Notes from the reader.
+    pub notes: Vec<String>,
+    /// File name for error messages.
+    pub file: String,
+}
+
+/// Volumes of the tetrahedra `conn` holds (four indices each), in cell order, with their sums.
+pub(crate) struct Measured {
+    /// Signed volume of each tetrahedron as f32 (its sign that of the f64 volume); NaN when
+    /// the tetrahedron is degenerate.
+    pub volumes: Vec<f32>,
+    /// Sum of the absolute volumes (f64), chunk by chunk of [`CHUNK`] cells, then over the chunks.
+    pub total: f64,
+    /// Count of negative volumes.
+    pub inverted: usize,
+    /// Count of degenerate tetrahedra.
+    pub degenerate: usize,
+}
+
+impl Measured {
+    /// The volumes with the sums of their chunks, added in chunk order.
+    pub(crate) fn from_parts(volumes: Vec<f32>, parts: &[Sums]) -> Measured {
+        Measured {
+            volumes,
+            total: parts.iter().map(|p| p.total).sum::<f64>(),
+            inverted: parts.iter().map(|p| p.inverted).sum(),
+            degenerate: parts.iter().map(|p| p.degenerate).sum(),
+        }
+    }
+}
+
+/// Point `i` converted to f32, or the message refusing it (NaN/Inf, or too large for f32).
+#[inline(always)]
+pub(crate) fn check_point(i: usize, p: [f64; 3]) -> std::result::Result<[f32; 3], String> {
+    let q = p.map(|c| c as f32);
+    if q.iter().all(|c| c.is_finite()) {
+        Ok(q)
+    } else {
+        Err(point_fault(i, p))
+    }
+}
+
+#[cold]
+#[inline(never)]
+fn point_fault(i: usize, p: [f64; 3]) -> String {
+    if !p.iter().all(|c| c.is_finite()) {
+        format!("NaN or infinite coordinate at point {i}: {p:?}")
+    } else {
+        format!("coordinate of point {i} overflows f32: {p:?}")
+    }
+}
+
+/// The message for a cell index outside `0..np` (`cell` names point `v`).
+pub(crate) fn index_message(cell: usize, v: i64, np: usize) -> String {
+    format!("cell index out of range: cell {cell} names point {v}, but the points are 0..{}", np as i64 - 1)
+}
+
 /// Turns reader output into a validated tetrahedral mesh and its load report.
 pub fn assemble(raw: RawMesh) -> Result<Loaded> {
-    let file = raw.file.clone();
+    build(check(raw)?)
+}
+
+/// Checks a [`RawMesh`]'s coordinates and indices and converts them (and its point data).
+fn check(raw: RawMesh) -> Result<Checked> {
+    let file = raw.file;
     let bad = |section: &str, msg: String| Error::parse(&file, section, msg);
     let np = raw.points.len();
     if np > u32::MAX as usize {
         return Err(bad("Points", format!("{np} points exceed the 2^32 limit")));
     }
-    let ncells = raw.types.len();
-    if raw.offsets.len() != ncells {
-        return Err(bad("Cells", format!("{} offsets for {} cell types", raw.offsets.len(), ncells)));
-    }
     // Coordinates: refuse NaN/Inf, convert, bound.
     let mut points = Vec::with_capacity(np);
     let mut bounds = Aabb::EMPTY;
-    for (i, p) in raw.points.iter().enumerate() {
-        if !p.iter().all(|c| c.is_finite()) {
-            return Err(bad("Points", format!("NaN or infinite coordinate at point {i}: {p:?}")));
-        }
-        let q = p.map(|c| c as f32);
-        if !q.iter().all(|c| c.is_finite()) {
-            return Err(bad("Points", format!("coordinate of point {i} overflows f32: {p:?}")));
-        }
+    for (i, &p) in raw.points.iter().enumerate() {
+        let q = check_point(i, p).map_err(|m| bad("Points", m))?;
         bounds.include(q.map(|c| c as f64));
         points.push(q);
     }
-    // Cell structure: offsets monotone, indices in range, node counts.
-    let mut cells_in: BTreeMap<String, usize> = BTreeMap::new();
-    let mut counts = [0usize; 256];
-    let mut start = 0usize;
-    for (c, (&end, &t)) in raw.offsets.iter().zip(&raw.types).enumerate() {
-        if end < start || end > raw.connectivity.len() {
-            return Err(bad("Cells/offsets", format!("cell {c}: offset {end} out of order or past the connectivity")));
-        }
-        let (k, need) = kind(t);
-        if k != Kind::Skip && end - start < need {
-            return Err(bad(
-                "Cells",
-                format!("cell {c} ({}) has {} nodes, needs {need}", cell_type_name(t), end - start),
-            ));
-        }
-        counts[t as usize] += 1;
-        start = end;
-    }
-    for (code, &n) in counts.iter().enumerate() {
-        if n > 0 {
-            cells_in.insert(cell_type_name(code as u8), n);
-        }
-    }
+    drop(raw.points);
     if let Some((i, &v)) = raw.connectivity.iter().enumerate().find(|(_, &v)| v < 0 || v as u64 >= np as u64) {
         // Find the cell for the message.
         let cell = raw.offsets.partition_point(|&e| e <= i);
-        return Err(bad(
-            "Cells/connectivity",
-            format!("cell index out of range: cell {cell} names point {v}, but the points are 0..{}", np as i64 - 1),
-        ));
+        return Err(bad("Cells/connectivity", index_message(cell, v, np)));
     }
-    let conn: Vec<u32> = raw.connectivity.par_iter().map(|&v| v as u32).collect();
+    let mut conn = Conn::zeroed(raw.connectivity.len());
+    conn.as_mut_slice().par_iter_mut().zip(&raw.connectivity).for_each(|(o, &v)| *o = v as u32);
     drop(raw.connectivity);
-    let mut notes = raw.notes;
-    let skipped: usize = raw.types.iter().zip(0..).filter(|(&t, _)| kind(t).0 == Kind::Skip).count();
+    let mut point_fields = Vec::with_capacity(raw.point_fields.len());
+    for f in &raw.point_fields {
+        check_len(&file, "PointData", &f.name, f.components, f.values.len(), np)?;
+        point_fields.push(Field::from_f64(&f.name, Location::Point, f.components, &f.values));
+    }
+    Ok(Checked {
+        points,
+        bounds,
+        conn,
+        ends: Ends::from_offsets(raw.offsets),
+        types: raw.types,
+        point_fields,
+        cell_fields: raw.cell_fields,
+        measured: None,
+        notes: raw.notes,
+        file,
+    })
+}
+
+/// The degeneracy threshold of the longest edge a mesh with bounding box `b` can have:
+/// `1e-12 * d2 * sqrt(d2)` with `d2` the box's squared diagonal, computed in the same order as
+/// [`measure`]'s edges' `l2`, so `l2 <= d2` holds in floating point too (every coordinate
+/// difference is at most the box's extent, and rounding is monotone).
+pub(crate) fn degeneracy_bound(b: &Aabb) -> f64 {
+    let d2 = (0..3).map(|k| (b.max[k] - b.min[k]).powi(2)).sum::<f64>();
+    if d2.is_finite() {
+        1e-12 * d2 * d2.sqrt()
+    } else {
+        f64::INFINITY
+    }
+}
+
+/// Signed volume of tetrahedron `t`, or `None` when it is degenerate (`|6v| <= 1e-12 l^3`
+/// with `l` its longest edge, or not finite). `b3` is [`degeneracy_bound`] of the points' box:
+/// a cell above it is not degenerate, and its edges need not be measured.
+#[inline(always)]
+fn measure(t: [u32; 4], pts: &[[f32; 3]], b3: f64) -> Option<f64> {
+    // (Spelled out: `t.map(...)` compiled to a call returning through the stack.)
+    let g = |i: u32| {
+        let p = pts[i as usize];
+        [p[0] as f64, p[1] as f64, p[2] as f64]
+    };
+    let q = [g(t[0]), g(t[1]), g(t[2]), g(t[3])];
+    let v = signed_volume(q[0], q[1], q[2], q[3]);
+    if v.is_finite() && (6.0 * v).abs() > b3 {
+        return Some(v);
+    }
+    let mut l2 = 0.0f64;
+    for a in 0..4 {
+        for b in a + 1..4 {
+            l2 = l2.max((0..3).map(|k| (q[a][k] - q[b][k]).powi(2)).sum::<f64>());
+        }
+    }
+    if (6.0 * v).abs() <= 1e-12 * l2 * l2.sqrt() || !v.is_finite() {
+        None
+    } else {
+        Some(v)
+    }
+}
+
+/// The running sums of [`Measured`] over one chunk of tetrahedra.
+#[derive(Clone, Copy, Debug, Default)]
+pub(crate) struct Sums {
+    /// Sum of the absolute volumes.
+    pub total: f64,
+    /// Count of negative volumes.
+    pub inverted: usize,
+    /// Count of degenerate tetrahedra.
+    pub degenerate: usize,
+}
+
+impl Sums {
+    /// Measures tetrahedron `t` (indices below `pts.len()`; `b3` the [`degeneracy_bound`]),
+    /// adds it to the sums and returns its volume as [`Measured::volumes`] holds it.
+    #[inline(always)]
+    pub(crate) fn add(&mut self, t: [u32; 4], pts: &[[f32; 3]], b3: f64) -> f32 {
+        match measure(t, pts, b3) {
+            Some(x) => {
+                self.inverted += (x < 0.0) as usize;
+                self.total += x.abs();
+                x as f32
+            }
+            None => {
+                self.degenerate += 1;
+                f32::NAN
+            }
+        }
+    }
+}
+
+/// Measures tetrahedra `ts` into `vol` (one each) with their sums.
+fn measure_tets(ts: &[[u32; 4]], pts: &[[f32; 3]], b3: f64, vol: &mut [f32]) -> Sums {
+    let mut s = Sums::default();
+    for (t, v) in ts.iter().zip(vol) {
+        *v = s.add(*t, pts, b3);
+    }
+    s
+}
+
+/// Cells per parallel task of the split and of the measure.
+pub(crate) const CHUNK: usize = 1 << 15;
+
+/// Splits, orients and measures checked arrays into a tetrahedral mesh and its load report.
+pub(crate) fn build(a: Checked) -> Result<Loaded> {
+    let file = a.file;
+    let bad = |section: &str, msg: String| Error::parse(&file, section, msg);
+    let np = a.points.len();
+    if np > u32::MAX as usize {
+        return Err(bad("Points", format!("{np} points exceed the 2^32 limit")));
+    }
+    debug_assert!(a.conn.as_slice().iter().all(|&v| (v as usize) < np), "Checked::conn has an index past the points");
+    let ncells = a.types.len();
+    let types = &a.types;
+    let mut counts = [0usize; 256];
+    if let Some(&t0) = types.first().filter(|&&t0| types.iter().all(|&t| t == t0)) {
+        // One cell type (the usual case): a vectorised compare instead of the histogram, whose
+        // every increment waits for the one before.
+        counts[t0 as usize] = ncells;
+    } else {
+        for &t in types {
+            counts[t as usize] += 1;
+        }
+    }
+    // Cell structure: ends monotone and inside the connectivity, node counts.
+    match &a.ends {
+        Ends::Stride(k) => {
+            if k.checked_mul(ncells).is_none_or(|n| n > a.conn.len()) {
+                return Err(bad(
+                    "Cells/offsets",
+                    format!("{ncells} cells of {k} nodes each run past the connectivity ({} indices)", a.conn.len()),
+                ));
+            }
+            for (code, &n) in counts.iter().enumerate() {
+                let (kd, need) = kind(code as u8);
+                if n > 0 && kd != Kind::Skip && *k < need {
+                    let c = types.iter().position(|&t| t as usize == code).unwrap_or(0);
+                    return Err(bad(
+                        "Cells",
+                        format!("cell {c} ({}) has {k} nodes, needs {need}", cell_type_name(code as u8)),
+                    ));
+                }
+            }
+        }
+        Ends::List(offsets) => {
+            if offsets.len() != ncells {
+                return Err(bad("Cells", format!("{} offsets for {} cell types", offsets.len(), ncells)));
+            }
+            let mut start = 0usize;
+            for (c, (&end, &t)) in offsets.iter().zip(types).enumerate() {
+                if end < start || end > a.conn.len() {
+                    return Err(bad(
+                        "Cells/offsets",
+                        format!("cell {c}: offset {end} out of order or past the connectivity"),
+                    ));
+                }
+                let (k, need) = kind(t);
+                if k != Kind::Skip && end - start < need {
+                    return Err(bad(
+                        "Cells",
+                        format!("cell {c} ({}) has {} nodes, needs {need}", cell_type_name(t), end - start),
+                    ));
+                }
+                start = end;
+            }
+        }
+    }
+    let mut cells_in: BTreeMap<String, usize> = BTreeMap::new();
+    let mut notes = a.notes;
+    let mut skipped = 0;
     for (code, &n) in counts.iter().enumerate() {
         if n > 0 {
+            cells_in.insert(cell_type_name(code as u8), n);
             if let Kind::Corner(_) = kind(code as u8).0 {
                 notes.push(format!("{n} {} cells used by their linear corner cells", cell_type_name(code as u8)));
             }
             if kind(code as u8).0 == Kind::Skip {
                 notes.push(format!("{n} {} cells skipped (not volume cells)", cell_type_name(code as u8)));
+                skipped += n;
             }
         }
     }
-    // Split, orient, measure, in parallel chunks of cells.
-    const CHUNK: usize = 1 << 15;
-    let offsets = &raw.offsets;
-    let types = &raw.types;
-    let pts = &points;
-    let conn = &conn;
-    let parts: Vec<Part> = (0..ncells.div_ceil(CHUNK))
-        .into_par_iter()
-        .map(|ch| {
-            let (lo, hi) = (ch * CHUNK, ((ch + 1) * CHUNK).min(ncells));
-            let mut p = Part::default();
-            let mut buf = Vec::with_capacity(8);
-            for c in lo..hi {
-                let s = if c == 0 { 0 } else { offsets[c - 1] };
-                let (k, _) = kind(types[c]);
-                buf.clear();
-                if k == Kind::Tet {
-                    let n = &conn[s..s + 4];
-                    buf.push([n[0], n[1], n[2], n[3]]);
-                } else {
-                    split(k, &conn[s..offsets[c]], pts, &mut buf);
+    let b3 = degeneracy_bound(&a.bounds);
+    let pts = &a.points;
+    // Tetrahedra, their volumes and their source cells (`None`: tetrahedron i is cell i).
+    let (tets, volumes, source, total, inverted, degenerate);
+    if counts[10] == ncells && matches!(a.ends, Ends::Stride(4)) {
+        // Tetrahedra only: the connectivity is the tetrahedra; measured (unless the reader
+        // did), then oriented in place, no split.
+        let mut t4 = a.conn.quads;
+        t4.truncate(ncells);
+        let m = match a.measured {
+            Some(m) if m.volumes.len() == ncells => m,
+            _ => {
+                let mut vol = vec![0f32; ncells];
+                let parts: Vec<Sums> = t4
+                    .par_chunks(CHUNK)
+                    .zip(vol.par_chunks_mut(CHUNK))
+                    .map(|(ts, vs)| measure_tets(ts, pts, b3, vs))
+                    .collect();
+                Measured::from_parts(vol, &parts)
+            }
+        };
+        let mut vol = m.volumes;
+        if m.inverted > 0 {
+            t4.par_iter_mut().zip(vol.par_iter_mut()).for_each(|(t, v)| {
+                // (A degenerate one's NaN is positive.)
+                if v.is_sign_negative() {
+                    t.swap(2, 3);
+                    *v = -*v;
                 }
-                for t in &buf {
-                    let q = t.map(|i| pts[i as usize].map(|x| x as f64));
-                    let v = signed_volume(q[0], q[1], q[2], q[3]);
-                    let mut l2 = 0.0f64;
-                    for a in 0..4 {
-                        for b in a + 1..4 {
-                            l2 = l2.max((0..3).map(|k| (q[a][k] - q[b][k]).powi(2)).sum::<f64>());
-                        }
-                    }
-                    if (6.0 * v).abs() <= 1e-12 * l2 * l2.sqrt() || !v.is_finite() {
-                        p.degenerate += 1;
-                        continue;
-                    }
-                    let mut t = *t;
-                    if v < 0.0 {
-                        t.swap(2, 3);
-                        if k == Kind::Tet {
-                            p.inverted += 1;
-                        }
-                    }
-                    p.tets.push(t);
-                    p.volumes.push(v.abs() as f32);
-                    p.source.push(c as u32);
-                    p.total += v.abs();
+            });
+        }
+        if m.degenerate > 0 {
+            // Drop the degenerate ones (NaN volumes), keeping the order.
+            let mut src = Vec::with_capacity(ncells - m.degenerate);
+            let mut w = 0;
+            for c in 0..ncells {
+                if !vol[c].is_nan() {
+                    t4[w] = t4[c];
+                    vol[w] = vol[c];
+                    src.push(c as u32);
+                    w += 1;
                 }
             }
-            p
-        })
-        .collect();
-    let ntets: usize = parts.iter().map(|p| p.tets.len()).sum();
-    let mut tets = Vec::with_capacity(ntets);
-    let mut volumes = Vec::with_capacity(ntets);
-    let mut source = Vec::with_capacity(ntets);
-    let (mut total, mut inverted, mut degenerate) = (0.0f64, 0, 0);
-    for p in parts {
-        tets.extend_from_slice(&p.tets);
-        volumes.extend_from_slice(&p.volumes);
-        source.extend_from_slice(&p.source);
-        total += p.total;
-        inverted += p.inverted;
-        degenerate += p.degenerate;
+            t4.truncate(w);
+            vol.truncate(w);
+            source = Some(src);
+        } else {
+            source = None;
+        }
+        (tets, volumes, total, inverted, degenerate) = (t4, vol, m.total, m.inverted, m.degenerate);
+    } else {
+        // Split, orient, measure, in parallel chunks of cells.
+        let conn = a.conn.as_slice();
+        let ends = &a.ends;
+        let parts: Vec<Part> = (0..ncells.div_ceil(CHUNK))
+            .into_par_iter()
+            .map(|ch| {
+                let (lo, hi) = (ch * CHUNK, ((ch + 1) * CHUNK).min(ncells));
+                let mut p = Part::default();
+                let mut buf = Vec::with_capacity(8);
+                for c in lo..hi {
+                    let r = ends.range(c);
+                    let (k, _) = kind(types[c]);
+                    buf.clear();
+                    if k == Kind::Tet {
+                        let n = &conn[r.start..r.start + 4];
+                        buf.push([n[0], n[1], n[2], n[3]]);
+                    } else {
+                        split(k, &conn[r], pts, &mut buf);
+                    }
+                    for t in &buf {
+                        let Some(v) = measure(*t, pts, b3) else {
+                            p.degenerate += 1;
+                            continue;
+                        };
+                        let mut t = *t;
+                        if v < 0.0 {
+                            t.swap(2, 3);
+                            if k == Kind::Tet {
+                                p.inverted += 1;
+                            }
+                        }
+                        p.tets.push(t);
+                        p.volumes.push(v.abs() as f32);
+                        p.source.push(c as u32);
+                        p.total += v.abs();
+                    }
+                }
+                p
+            })
+            .collect();
+        let ntets: usize = parts.iter().map(|p| p.tets.len()).sum();
+        let mut t = Vec::with_capacity(ntets);
+        let mut vol = Vec::with_capacity(ntets);
+        let mut src = Vec::with_capacity(ntets);
+        let (mut tot, mut inv, mut deg) = (0.0f64, 0, 0);
+        for p in parts {
+            t.extend_from_slice(&p.tets);
+            vol.extend_from_slice(&p.volumes);
+            src.extend_from_slice(&p.source);
+            tot += p.total;
+            inv += p.inverted;
+            deg += p.degenerate;
+        }
+        let identity = ntets == ncells && src.iter().enumerate().all(|(i, &s)| s as usize == i);
+        (tets, volumes, total, inverted, degenerate) = (t, vol, tot, inv, deg);
+        source = if identity { None } else { Some(src) };
     }
-    let identity = ntets == ncells && source.iter().enumerate().all(|(i, &s)| s as usize == i);
     // Fields.
-    let mut fields = Vec::new();
-    for f in &raw.point_fields {
-        check_len(&file, "PointData", f, np)?;
-        fields.push(Field::from_f64(&f.name, Location::Point, f.components, &f.values));
+    let mut fields = Vec::with_capacity(a.point_fields.len() + a.cell_fields.len());
+    for f in a.point_fields {
+        check_len(&file, "PointData", &f.name, f.components, f.values.len(), np)?;
+        fields.push(f);
     }
+    let identity: Vec<u32>;
+    let source: &[u32] = match &source {
+        Some(s) => s,
+        None => {
+            identity = if a.cell_fields.is_empty() { Vec::new() } else { (0..tets.len() as u32).collect() };
+            &identity
+        }
+    };
     // Global cell ids (`pbvr partition`'s pieces): the hash's cell word, not a field.
     let mut cell_ids = None;
-    for f in raw.cell_fields.iter().filter(|f| f.name == CELL_ID_FIELD) {
-        check_len(&file, "CellData", f, ncells)?;
-        cell_ids = Some(global_ids(&file, f, &source, &types_of(&raw.types, &source))?);
+    for f in a.cell_fields.iter().filter(|f| f.name == CELL_ID_FIELD) {
+        check_len(&file, "CellData", &f.name, f.components, f.values.len(), ncells)?;
+        cell_ids = Some(global_ids(&file, f, source, &types_of(types, source))?);
         notes.push(format!("global cell ids from cell data '{CELL_ID_FIELD}'"));
     }
-    for f in raw.cell_fields.iter().filter(|f| f.name != CELL_ID_FIELD) {
-        check_len(&file, "CellData", f, ncells)?;
+    for f in a.cell_fields.iter().filter(|f| f.name != CELL_ID_FIELD) {
+        check_len(&file, "CellData", &f.name, f.components, f.values.len(), ncells)?;
         let c = f.components;
-        let name = if raw.point_fields.iter().any(|p| p.name == f.name) {
+        let name = if fields.iter().any(|p| p.location == Location::Point && p.name == f.name) {
             format!("{} (cell)", f.name)
         } else {
             f.name.clone()
         };
-        let per_tet: Vec<f64> = if identity {
-            f.values.clone()
-        } else {
-            source.iter().flat_map(|&s| f.values[s as usize * c..(s as usize + 1) * c].iter().copied()).collect()
-        };
-        let mut field = Field::from_f64(&name, Location::Cell, c, &per_tet);
-        // min/max/nonfinite over the original cells, as in the file.
-        let orig = Field::from_f64(&name, Location::Cell, c, &f.values);
-        (field.min, field.max, field.nonfinite) = (orig.min, orig.max, orig.nonfinite);
+        // min/max/nonfinite over the original cells, as in the file; values per tetrahedron.
+        let mut field = Field::from_f64(&name, Location::Cell, c, &f.values);
+        if source.len() != ncells || source.iter().enumerate().any(|(i, &s)| s as usize != i) {
+            field.values = source
+                .iter()
+                .flat_map(|&s| f.values[s as usize * c..(s as usize + 1) * c].iter().map(|&v| v as f32))
+                .collect();
+        }
         fields.push(field);
     }
     for f in &fields {
@@ -454,7 +794,7 @@ pub fn assemble(raw: RawMesh) -> Result<Loaded> {
     if degenerate > 0 {
         notes.push(format!("{degenerate} zero-volume tetrahedra dropped"));
     }
-    let mesh = Mesh { points, tets, volumes, total_volume: total, bounds, fields, cell_ids };
+    let mesh = Mesh { points: a.points, tets, volumes, total_volume: total, bounds: a.bounds, fields, cell_ids };
     let report = LoadReport {
         cells_in,
         skipped_cells: skipped,
@@ -466,17 +806,21 @@ pub fn assemble(raw: RawMesh) -> Result<Loaded> {
     Ok(Loaded { mesh, report })
 }
 
-fn check_len(file: &str, section: &str, f: &RawField, tuples: usize) -> Result<()> {
-    if f.components == 0 || f.values.len() != tuples * f.components {
+/// Refuses an array of `len` values that is not `tuples` tuples of `components` (≥ 1) values.
+pub(crate) fn check_len(
+    file: &str,
+    section: &str,
+    name: &str,
+    components: usize,
+    len: usize,
+    tuples: usize,
+) -> Result<()> {
+    if components == 0 || Some(len) != tuples.checked_mul(components) {
         return Err(Error::parse(
             file,
-            &format!("{section}/{}", f.name),
+            &format!("{section}/{name}"),
             format!(
-                "wrong array length: field '{}' has {} values, expected {} tuples × {} components",
-                f.name,
-                f.values.len(),
-                tuples,
-                f.components
+                "wrong array length: field '{name}' has {len} values, expected {tuples} tuples × {components} components"
             ),
         ));
     }
@@ -596,6 +940,74 @@ mod tests {
         assert_eq!(l.report.inverted_fixed, 1);
         assert_eq!(l.report.degenerate_dropped, 1);
         assert_eq!(l.mesh.tets.len(), 1);
+    }
+
+    #[test]
+    fn the_box_bound_never_changes_what_is_degenerate() {
+        // Tetrahedra flattened towards their base, across the 1e-12 threshold, in a box whose
+        // bound sits near their own scale: measured with the bound and without it (every edge).
+        let mut pts = vec![[0f32, 0., 0.], [1., 0., 0.], [0., 1., 0.], [100., 100., 100.]];
+        let mut tets = Vec::new();
+        for k in 0..400 {
+            let h = 10f64.powf(-4.0 - 0.02 * k as f64) as f32;
+            pts.push([0.3, 0.3, if k % 2 == 0 { h } else { -h }]);
+            tets.push([0, 1, 2, pts.len() as u32 - 1]);
+        }
+        let mut b = Aabb::EMPTY;
+        for p in &pts {
+            b.include(p.map(|c| c as f64));
+        }
+        let b3 = degeneracy_bound(&b);
+        let (mut kept, mut dropped) = (0, 0);
+        for &t in &tets {
+            let (with, without) = (measure(t, &pts, b3), measure(t, &pts, f64::INFINITY));
+            assert_eq!(with.map(f64::to_bits), without.map(f64::to_bits), "{t:?}");
+            if with.is_some() {
+                kept += 1;
+            } else {
+                dropped += 1;
+            }
+        }
+        assert!(kept > 0 && dropped > 0, "{kept} kept, {dropped} dropped: the threshold was not crossed");
+    }
+
+    #[test]
+    fn equal_cells_are_recognised_from_their_offsets() {
+        assert!(matches!(Ends::from_offsets(vec![4, 8, 12]), Ends::Stride(4)));
+        for odd in [vec![4, 8, 13], vec![4, 9, 12], vec![0, 0], vec![]] {
+            let e = Ends::from_offsets(odd.clone());
+            assert!(matches!(&e, Ends::List(v) if *v == odd), "{odd:?}");
+        }
+        assert_eq!(Ends::Stride(4).range(2), 8..12);
+        assert_eq!(Ends::List(vec![3, 7]).range(1), 3..7);
+    }
+
+    #[test]
+    fn volumes_taken_by_a_reader_are_used_and_oriented_as_measured_here() {
+        // The same tetrahedra with volumes a reader measured (Sums::add, chunk by chunk), and
+        // without: the same mesh (the inverted one turned, the degenerate one dropped).
+        let pts = vec![[0., 0., 0.], [1., 0., 0.], [0., 1., 0.], [0., 0., 1.], [1., 1., 0.]];
+        let tets = vec![[0, 1, 2, 3], [0, 2, 1, 3], [0, 1, 2, 4], [1, 2, 3, 0]];
+        let plain = assemble(RawMesh::tetrahedra(pts.clone(), tets.clone())).unwrap();
+        let mut c = check(RawMesh::tetrahedra(pts, tets)).unwrap();
+        let q: Vec<[u32; 4]> = c.conn.as_slice().chunks(4).map(|t| [t[0], t[1], t[2], t[3]]).collect();
+        let mut vol = vec![0f32; q.len()];
+        let sums = measure_tets(&q, &c.points, degeneracy_bound(&c.bounds), &mut vol);
+        // ([1, 2, 3, 0] is an odd permutation of the positive [0, 1, 2, 3].)
+        assert_eq!((sums.inverted, sums.degenerate), (2, 1));
+        c.measured = Some(Measured::from_parts(vol, &[sums]));
+        let pre = build(c).unwrap();
+        assert_eq!(pre.mesh.tets, plain.mesh.tets);
+        assert_eq!(pre.mesh.volumes, plain.mesh.volumes);
+        assert_eq!(pre.mesh.total_volume, plain.mesh.total_volume);
+        assert_eq!((pre.report.inverted_fixed, pre.report.degenerate_dropped), (2, 1));
+        // Independently: three tetrahedra of 1/6, all positive.
+        assert_eq!(plain.mesh.tets.len(), 3);
+        assert!((plain.mesh.total_volume - 0.5).abs() < 1e-12);
+        for t in &plain.mesh.tets {
+            let q = t.map(|i| plain.mesh.points[i as usize].map(|x| x as f64));
+            assert!(signed_volume(q[0], q[1], q[2], q[3]) > 0.0, "{t:?}");
+        }
     }
 
     #[test]
