@@ -21,7 +21,6 @@ use super::num::{self, Ty};
 use super::raw::{check_point, degeneracy_bound, index_message, Checked, Conn, Ends, Measured, RawField, Sums, CHUNK};
 use crate::error::{Error, Result};
 use crate::mesh::{Aabb, Field, Location};
-use rayon::prelude::*;
 use std::mem::MaybeUninit;
 
 const KEYWORDS: &[&str] = &[
@@ -303,8 +302,9 @@ fn quads(
     let (p, b3) = pts.unwrap_or((&[], 0.0));
     let np = p.len() as u64;
     let measuring = pts.is_some();
-    let run = |b: &[u8], ts: &mut [MaybeUninit<[u32; 4]>], vs: &mut [MaybeUninit<f32>]| {
+    let run = |k: usize, ts: &mut [MaybeUninit<[u32; 4]>], vs: &mut [MaybeUninit<f32>]| {
         let (mut max, mut sums, mut inside) = (0u64, Sums::default(), true);
+        let b = &b[k * CHUNK * rec..][..ts.len() * rec];
         for (j, (r, t)) in b.chunks_exact(rec).zip(ts.iter_mut()).enumerate() {
             num::prefetch(r, num::AHEAD);
             let q = quad(r)?;
@@ -319,20 +319,13 @@ fn quads(
         }
         Some((max, inside.then_some(sums)))
     };
-    let parts: Vec<(u64, Option<Sums>)> = {
-        let bs = b.par_chunks(CHUNK * rec);
-        let ts = tets.spare_capacity_mut()[..n].par_chunks_mut(CHUNK);
-        if measuring {
-            let vs = vol.spare_capacity_mut()[..n].par_chunks_mut(CHUNK);
-            bs.zip(ts).zip(vs).map(|((b, t), v)| run(b, t, v)).collect::<Option<_>>()?
-        } else {
-            bs.zip(ts).map(|(b, t)| run(b, t, &mut [])).collect::<Option<_>>()?
-        }
-    };
-    // SAFETY: `b` holds exactly `n` records and its chunks pair up with the chunks of the `n`
-    // spare elements (both of CHUNK records/elements, the last ones shorter alike); every run
+    let ts = &mut tets.spare_capacity_mut()[..n];
+    let vs = if measuring { &mut vol.spare_capacity_mut()[..n] } else { &mut [][..] };
+    let parts: Vec<(u64, Option<Sums>)> = num::par_chunks2(ts, vs, CHUNK, &run).into_iter().collect::<Option<_>>()?;
+    // SAFETY: `b` holds exactly `n` records, one per spare element; the run of chunk `k` of the
+    // elements reads the records of that chunk (as many as its elements), and every run
     // returned Some, which it does only after writing one tetrahedron (and, when measuring,
-    // one volume) per record of its chunk: all `n` elements of both are initialised.
+    // one volume) per record: all `n` elements of both are initialised.
     unsafe {
         tets.set_len(n);
         if measuring {
@@ -452,10 +445,14 @@ fn counted_uniform(b: &[u8], n: usize, k: usize) -> Option<(Conn, u64)> {
         return None;
     }
     let mut conn = Conn::zeroed(n * k);
+    if k == 0 {
+        return b.chunks_exact(4).all(|r| r == [0, 0, 0, 0]).then_some((conn, 0));
+    }
     const CELLS: usize = 1 << 15;
-    let run = |(b, o): (&[u8], &mut [u32])| -> Option<u64> {
+    let maxima = num::par_chunks(conn.as_mut_slice(), CELLS * k, &|ch, o| -> Option<u64> {
         let mut max = 0u64;
-        for (r, o) in b.chunks_exact(rec).zip(o.chunks_exact_mut(k.max(1))) {
+        let b = &b[ch * CELLS * rec..][..o.len() / k * rec];
+        for (r, o) in b.chunks_exact(rec).zip(o.chunks_exact_mut(k)) {
             if i32::from_be_bytes([r[0], r[1], r[2], r[3]]) as i64 != k as i64 {
                 return None;
             }
@@ -466,15 +463,8 @@ fn counted_uniform(b: &[u8], n: usize, k: usize) -> Option<(Conn, u64)> {
             }
         }
         Some(max)
-    };
-    let max = if k == 0 {
-        b.chunks_exact(4).all(|r| r == [0, 0, 0, 0]).then_some(0)?
-    } else {
-        b.par_chunks(CELLS * rec)
-            .zip(conn.as_mut_slice().par_chunks_mut(CELLS * k))
-            .map(run)
-            .try_reduce(|| 0, |a, b| Some(a.max(b)))?
-    };
+    });
+    let max = maxima.into_iter().try_fold(0, |a, m| m.map(|m| a.max(m)))?;
     Some((conn, max))
 }
 

@@ -5,7 +5,6 @@
 //! number parsing, each bounded by the bytes actually present.
 
 use rayon::prelude::*;
-use std::mem::MaybeUninit;
 
 /// A scalar type as named in VTK files.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -234,6 +233,41 @@ pub const AHEAD: usize = 1024;
 /// Values per parallel task of the fused decoders (below this, one thread does it all).
 const TASK: usize = 1 << 17;
 
+/// A task of [`par_chunks2`]: chunk index, the chunk of each slice, its result.
+pub type Task2<'t, A, B, R> = dyn Fn(usize, &mut [A], &mut [B]) -> R + Sync + 't;
+
+/// `task(k, chunk)` for each chunk `k` of `chunk` elements of `a` and the matching chunk of `b`
+/// (as long as `a`, or empty), in parallel when there are several chunks; the results in
+/// chunk order. The task is a `dyn`, so this (rayon's machinery) is compiled once per element
+/// and result type, not once per decoder × value type × byte order.
+#[inline(never)]
+pub fn par_chunks2<A: Send, B: Send, R: Send>(a: &mut [A], b: &mut [B], chunk: usize, task: &Task2<A, B, R>) -> Vec<R> {
+    assert!(b.is_empty() || b.len() == a.len(), "par_chunks2: {} and {} elements", a.len(), b.len());
+    if a.len() <= chunk {
+        return vec![task(0, a, b)];
+    }
+    let a = a.par_chunks_mut(chunk).enumerate();
+    if b.is_empty() {
+        a.map(|(k, a)| task(k, a, &mut [])).collect()
+    } else {
+        a.zip(b.par_chunks_mut(chunk)).map(|((k, a), b)| task(k, a, b)).collect()
+    }
+}
+
+/// [`par_chunks2`] over one slice.
+pub fn par_chunks<A: Send, R: Send>(a: &mut [A], chunk: usize, task: &(dyn Fn(usize, &mut [A]) -> R + Sync)) -> Vec<R> {
+    par_chunks2::<A, (), R>(a, &mut [], chunk, &|k, a, _| task(k, a))
+}
+
+/// Whether `task(k)` holds for every `k` in `0..n`, in parallel (stopping early when one fails).
+#[inline(never)]
+pub fn par_all(n: usize, task: &(dyn Fn(usize) -> bool + Sync)) -> bool {
+    if n <= 1 {
+        return (0..n).all(task);
+    }
+    (0..n).into_par_iter().all(task)
+}
+
 /// Whether value `i` of `bytes` (read as [`to_i64`] reads it) is `i * k` for every `i` (the
 /// caller makes sure `(count - 1) * k` fits an i64): offsets of cells of `k` nodes each.
 pub fn is_multiples(bytes: &[u8], ty: Ty, big_endian: bool, k: i64) -> bool {
@@ -242,15 +276,15 @@ pub fn is_multiples(bytes: &[u8], ty: Ty, big_endian: bool, k: i64) -> bool {
         type Out = bool;
         fn run<T: Num, const BE: bool>(self, bytes: &[u8]) -> bool {
             let k = self.0;
-            let chunk = |(ch, b): (usize, &[u8])| {
+            let n = bytes.len() / T::SIZE;
+            par_all(n.div_ceil(TASK), &|ch| {
                 let i0 = (ch * TASK) as i64;
-                b.chunks_exact(T::SIZE).enumerate().all(|(j, c)| T::get::<BE>(c).i64() == (i0 + j as i64) * k)
-            };
-            if bytes.len() > TASK * T::SIZE {
-                bytes.par_chunks(TASK * T::SIZE).enumerate().all(chunk)
-            } else {
-                chunk((0, bytes))
-            }
+                let b = &bytes[ch * TASK * T::SIZE..((ch + 1) * TASK).min(n) * T::SIZE];
+                b.chunks_exact(T::SIZE).enumerate().all(|(j, c)| {
+                    prefetch(c, AHEAD);
+                    T::get::<BE>(c).i64() == (i0 + j as i64) * k
+                })
+            })
         }
     }
     visit(bytes, ty, big_endian, Mul(k))
@@ -266,21 +300,19 @@ pub fn to_u32(bytes: &[u8], ty: Ty, big_endian: bool, out: &mut [u32]) -> u64 {
         fn run<T: Num, const BE: bool>(self, bytes: &[u8]) -> u64 {
             let out = self.0;
             assert_eq!(bytes.len(), out.len() * T::SIZE, "to_u32: {} bytes for {} values", bytes.len(), out.len());
-            let chunk = |(b, o): (&[u8], &mut [u32])| {
+            let maxima = par_chunks(out, TASK, &|k, o| {
                 let mut max = 0u64;
+                let b = &bytes[k * TASK * T::SIZE..][..o.len() * T::SIZE];
                 for (c, o) in b.chunks_exact(T::SIZE).zip(o) {
+                    prefetch(c, AHEAD);
                     let v = T::get::<BE>(c).i64();
                     // Negative values wrap to above 2^63, past any index.
                     max = max.max(v as u64);
                     *o = v as u32;
                 }
                 max
-            };
-            if out.len() > TASK {
-                bytes.par_chunks(TASK * T::SIZE).zip(out.par_chunks_mut(TASK)).map(chunk).max().unwrap_or(0)
-            } else {
-                chunk((bytes, out))
-            }
+            });
+            maxima.into_iter().max().unwrap_or(0)
         }
     }
     visit(bytes, ty, big_endian, ToU32(out))
@@ -316,25 +348,20 @@ pub fn records<T: Send, S: Send>(
     let n = b.len() / rec;
     let b = &b[..n * rec];
     let mut values: Vec<T> = Vec::with_capacity(n);
-    let task = |(k, (b, out)): (usize, (&[u8], &mut [MaybeUninit<T>]))| {
+    let out = &mut values.spare_capacity_mut()[..n];
+    let summaries = par_chunks(out, RECORDS, &|k, out| {
         let mut s = init();
+        let b = &b[k * RECORDS * rec..][..out.len() * rec];
         for (j, (r, o)) in b.chunks_exact(rec).zip(out).enumerate() {
             prefetch(r, AHEAD);
             o.write(f(&mut s, k * RECORDS + j, r));
         }
         s
-    };
-    let out = &mut values.spare_capacity_mut()[..n];
-    let summaries: Vec<S> = if n > RECORDS {
-        b.par_chunks(RECORDS * rec).zip(out.par_chunks_mut(RECORDS)).enumerate().map(task).collect()
-    } else {
-        vec![task((0, (b, out)))]
-    };
-    // SAFETY: `b` holds exactly `n` records and its chunks pair up with the chunks of the `n`
-    // spare elements (RECORDS records/elements each, the last ones shorter alike); each task
-    // wrote one element per record of its chunk, and every task ran (`collect` runs them all;
-    // a panic in `f` would unwind past this line, leaving the length 0): all `n` are
-    // initialised.
+    });
+    // SAFETY: `b` holds exactly `n` records, one per spare element; the task of chunk `k` of
+    // the elements reads the records of that chunk (as many as its elements) and writes one
+    // element per record, and every task ran (`par_chunks` runs them all; a panic in `f`
+    // would unwind past this line, leaving the length 0): all `n` are initialised.
     unsafe { values.set_len(n) };
     (values, summaries)
 }
