@@ -121,6 +121,9 @@ pub fn load_with_progress(path: &Path, progress: &dyn Fn(f64)) -> Result<Loaded>
     let t0 = std::time::Instant::now();
     let bytes = FileBytes::open(path)?;
     let mut l = load_bytes(path, bytes.as_slice(), progress)?;
+    // Unmapped (or freed) inside the timed span: it is part of the load's cost (~1 ms for a
+    // 21 MB mapping two threads read).
+    drop(bytes);
     l.report.load_seconds = t0.elapsed().as_secs_f64();
     progress(1.0);
     Ok(l)
