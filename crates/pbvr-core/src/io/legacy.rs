@@ -305,9 +305,8 @@ fn quads(
     let run = |k: usize, ts: &mut [MaybeUninit<[u32; 4]>], vs: &mut [MaybeUninit<f32>]| {
         let (mut max, mut sums, mut inside) = (0u64, Sums::default(), true);
         let b = &b[k * CHUNK * rec..][..ts.len() * rec];
-        for (j, (r, t)) in b.chunks_exact(rec).zip(ts.iter_mut()).enumerate() {
-            num::prefetch(r, num::AHEAD);
-            let q = quad(r)?;
+        let whole = num::stream(b, rec, ts, |j, r, t| {
+            let Some(q) = quad(r) else { return false };
             let m = (q[0] as u64).max(q[1] as u64).max(q[2] as u64).max(q[3] as u64);
             max = max.max(m);
             let q = [q[0] as u32, q[1] as u32, q[2] as u32, q[3] as u32];
@@ -316,8 +315,9 @@ fn quads(
                 inside &= m < np;
                 vs[j].write(if m < np { sums.add(q, p, b3) } else { f32::NAN });
             }
-        }
-        Some((max, inside.then_some(sums)))
+            true
+        });
+        whole.then_some((max, inside.then_some(sums)))
     };
     let ts = &mut tets.spare_capacity_mut()[..n];
     let vs = if measuring { &mut vol.spare_capacity_mut()[..n] } else { &mut [][..] };

@@ -230,6 +230,23 @@ pub fn prefetch(b: &[u8], ahead: usize) {
 /// How far ahead (bytes) the streaming decoders prefetch.
 pub const AHEAD: usize = 1024;
 
+/// `f(j, record j, out[j])` for the `rec`-byte records of `b` and the elements of `out` (as many
+/// of each), in order, while it returns true (false: stopped early), prefetching [`AHEAD`]
+/// once per cache line of records.
+#[inline(always)]
+pub fn stream<T>(b: &[u8], rec: usize, out: &mut [T], mut f: impl FnMut(usize, &[u8], &mut T) -> bool) -> bool {
+    let per = (64 / rec).max(1);
+    for (bi, (bb, ob)) in b.chunks(per * rec).zip(out.chunks_mut(per)).enumerate() {
+        prefetch(bb, AHEAD);
+        for (j, (r, o)) in bb.chunks_exact(rec).zip(ob).enumerate() {
+            if !f(bi * per + j, r, o) {
+                return false;
+            }
+        }
+    }
+    true
+}
+
 /// Values per parallel task of the fused decoders (below this, one thread does it all).
 const TASK: usize = 1 << 17;
 
@@ -280,9 +297,11 @@ pub fn is_multiples(bytes: &[u8], ty: Ty, big_endian: bool, k: i64) -> bool {
             par_all(n.div_ceil(TASK), &|ch| {
                 let i0 = (ch * TASK) as i64;
                 let b = &bytes[ch * TASK * T::SIZE..((ch + 1) * TASK).min(n) * T::SIZE];
-                b.chunks_exact(T::SIZE).enumerate().all(|(j, c)| {
-                    prefetch(c, AHEAD);
-                    T::get::<BE>(c).i64() == (i0 + j as i64) * k
+                let per = (64 / T::SIZE).max(1);
+                b.chunks(per * T::SIZE).enumerate().all(|(bi, bb)| {
+                    prefetch(bb, AHEAD);
+                    let i = i0 + (bi * per) as i64;
+                    bb.chunks_exact(T::SIZE).enumerate().all(|(j, c)| T::get::<BE>(c).i64() == (i + j as i64) * k)
                 })
             })
         }
@@ -303,13 +322,13 @@ pub fn to_u32(bytes: &[u8], ty: Ty, big_endian: bool, out: &mut [u32]) -> u64 {
             let maxima = par_chunks(out, TASK, &|k, o| {
                 let mut max = 0u64;
                 let b = &bytes[k * TASK * T::SIZE..][..o.len() * T::SIZE];
-                for (c, o) in b.chunks_exact(T::SIZE).zip(o) {
-                    prefetch(c, AHEAD);
+                stream(b, T::SIZE, o, |_, c, o| {
                     let v = T::get::<BE>(c).i64();
                     // Negative values wrap to above 2^63, past any index.
                     max = max.max(v as u64);
                     *o = v as u32;
-                }
+                    true
+                });
                 max
             });
             maxima.into_iter().max().unwrap_or(0)
@@ -352,10 +371,10 @@ pub fn records<T: Send, S: Send>(
     let summaries = par_chunks(out, RECORDS, &|k, out| {
         let mut s = init();
         let b = &b[k * RECORDS * rec..][..out.len() * rec];
-        for (j, (r, o)) in b.chunks_exact(rec).zip(out).enumerate() {
-            prefetch(r, AHEAD);
+        stream(b, rec, out, |j, r, o| {
             o.write(f(&mut s, k * RECORDS + j, r));
-        }
+            true
+        });
         s
     });
     // SAFETY: `b` holds exactly `n` records, one per spare element; the task of chunk `k` of
