@@ -210,6 +210,7 @@ impl Sampler<'_> {
         let single = [0, n];
         let buckets: &[usize] = if plan.buckets.len() >= 2 { &plan.buckets } else { &single };
         let mut st = SampleStats::default();
+        let wide = strata::wide_limit(plan, self.view.width as f64 * self.view.height as f64);
         // Parts of deep entries beyond their bucket wait for theirs (only worth it when culling).
         let later = (occlusion.is_some() && self.strata && buckets.len() > 2 && kind != PAPER).then(|| strata::Later {
             lists: (0..buckets.len() - 1).map(|_| std::sync::Mutex::new(Vec::new())).collect(),
@@ -217,7 +218,8 @@ impl Sampler<'_> {
         for b in 0..buckets.len() - 1 {
             let range = offsets[buckets[b]]..offsets[buckets[b + 1]];
             let cull = occlusion.as_ref().map(|(t, buffer)| Cull { tiles: (b > 0).then_some(&**t), buffer: *buffer });
-            let pass = Pass { plan, offsets, ensemble, kind, cull, bucket: Bucket { index: b, later: later.as_ref() } };
+            let bucket = Bucket { index: b, later: later.as_ref() };
+            let pass = Pass { plan, offsets, ensemble, kind, cull, bucket, wide };
             if let Some(l) = &later {
                 let waiting = std::mem::take(&mut *l.lists[b].lock().unwrap_or_else(|e| e.into_inner()));
                 st = st + self.sample_deferred(pass, &waiting, make, done);
@@ -326,7 +328,10 @@ impl Sampler<'_> {
                 let n = (offsets[i + 1] - offsets[i]) as u32;
                 let piece = plan.piece.get(i).copied().unwrap_or(WHOLE);
                 let e = plan.stream(piece, ensemble);
-                if kind != PAPER && self.strata && strata::deep(n, &h, z_near, self.view.width, self.view.height) {
+                if kind != PAPER
+                    && self.strata
+                    && strata::deep(n, &h, z_near, self.view.width, self.view.height, pass.wide)
+                {
                     // A deep entry is drawn whole by the chunk holding its first candidate.
                     if at == offsets[i] {
                         let root = self.root(plan, i, e);
@@ -364,6 +369,8 @@ struct Pass<'p> {
     kind: u8,
     cull: Option<Cull<'p>>,
     bucket: Bucket<'p>,
+    /// The area above which a node is split as wide (`strata::wide_limit`).
+    wide: f32,
 }
 
 /// The bucket being drawn and where deferred parts of deep entries go.

@@ -42,26 +42,43 @@ const MAX_ID: u32 = 1 << 30;
 /// far part).
 pub const DEEP: f32 = 1.0;
 
-/// Rectangle area (subpixels) above which a node is split (so what covers part of it can cull
-/// that part).
+/// In a dense plan (see [`wide_limit`]), the rectangle area (subpixels) above which a node is
+/// split, so that what covers part of it can cull that part.
 pub const WIDE: f32 = 256.0;
+
+/// Expected candidates per subpixel of the view from which a plan counts as dense: it can cover
+/// the view many times over, so wide nodes are worth splitting. In a sparser plan little is
+/// hidden and splitting wide nodes only costs (rfa_inside: 10 % slower with them, no fewer
+/// candidates; the opaque fighter view: 40 % fewer candidates).
+pub const DENSE: f64 = 8.0;
+
+/// The rectangle area above which [`worth_splitting`] splits a node in `plan` seen at `subpixels`:
+/// [`WIDE`] in a dense plan, never in a sparse one.
+pub(super) fn wide_limit(plan: &Plan, subpixels: f64) -> f32 {
+    if plan.expected_total >= DENSE * subpixels {
+        WIDE
+    } else {
+        f32::INFINITY
+    }
+}
 
 /// Whether a tetrahedron of `n` candidates over the screen rectangle `r` (of a `width` ×
 /// `height` subpixel view) is worth bisecting: more than [`LEAF`] candidates, and deep (more than
-/// [`DEEP`] per subpixel), wide (over [`WIDE`] subpixels) or across a side of the screen.
+/// [`DEEP`] per subpixel), wide (over `wide` subpixels, see [`wide_limit`]) or across a side of the
+/// screen (its off-screen part is skipped).
 #[inline]
-fn worth_splitting(n: u32, r: &ScreenRect, width: u32, height: u32) -> bool {
+fn worth_splitting(n: u32, r: &ScreenRect, width: u32, height: u32, wide: f32) -> bool {
     let area = ((r.x1 - r.x0) * (r.y1 - r.y0)).max(1.0);
     let across = r.x0 < 0.0 || r.y0 < 0.0 || r.x1 > width as f32 || r.y1 > height as f32;
-    n > LEAF && (n as f32 > DEEP * area || area > WIDE || across)
+    n > LEAF && (n as f32 > DEEP * area || area > wide || across)
 }
 
 /// Whether an entry of `n` candidates over the tetrahedron with homogeneous subpixel vertices
 /// `h` is drawn as a tree: wholly beyond the near plane (so its parts have bounded screen
 /// rectangles) and [`worth_splitting`].
 #[inline]
-pub(super) fn deep(n: u32, h: &[[f32; 4]; 4], z_near: f32, width: u32, height: u32) -> bool {
-    n > LEAF && rect(h, z_near).is_some_and(|r| worth_splitting(n, &r, width, height))
+pub(super) fn deep(n: u32, h: &[[f32; 4]; 4], z_near: f32, width: u32, height: u32, wide: f32) -> bool {
+    n > LEAF && rect(h, z_near).is_some_and(|r| worth_splitting(n, &r, width, height, wide))
 }
 
 /// A node of an entry's bisection tree.
@@ -171,6 +188,8 @@ struct Entry<'a> {
     cell_scalar: [f32; 4],
     ensemble: u32,
     cull: Option<Cull<'a>>,
+    /// [`wide_limit`] of the plan.
+    wide: f32,
 }
 
 impl Sampler<'_> {
@@ -212,6 +231,7 @@ impl Sampler<'_> {
             cell_scalar: self.scalars.at(self.mesh, plan.cells[i] as usize),
             ensemble,
             cull,
+            wide: pass.wide,
         };
         let limit = later.map_or(f32::INFINITY, |(_, b)| plan.bucket_depths[b]);
         FRONTIER.with_borrow_mut(|heap| {
@@ -260,7 +280,7 @@ impl Sampler<'_> {
             }
         }
         let (width, height) = (self.view.width, self.view.height);
-        let split = node.id < MAX_ID && r.is_some_and(|r| worth_splitting(n, &r, width, height));
+        let split = node.id < MAX_ID && r.is_some_and(|r| worth_splitting(n, &r, width, height, entry.wide));
         if !split {
             self.run_cell::<KIND, S>(node.stream, &g, 0..n, sink, st);
             return;
