@@ -144,6 +144,11 @@ fn opaque_view_of_deep_cells_agrees_with_the_ray_caster() {
         PbvrSettings { subpixel_level: level, ensembles, seed: 4, mode: Some(Mode::Physical), ..Default::default() };
     let scene = scene(cam, tf, pb);
     let (pic, st) = Frame::new(CpuBackend::default()).render(&mesh, &scene).unwrap();
+    let (off, st_off) = Frame::new(CpuBackend::default().with_occlusion(false)).render(&mesh, &scene).unwrap();
+    assert!(st.candidates_culled > 0, "an opaque view culls: {st:?}");
+    assert!(pic.pixels == off.pixels, "culling changed the picture");
+    let all = |s: &pbvr_core::RenderStats| s.candidates + s.candidates_culled + s.candidates_off_screen;
+    assert_eq!(all(&st), all(&st_off));
     let (whole, st_whole) = Frame::new(CpuBackend::default().with_strata(false)).render(&mesh, &scene).unwrap();
     assert!(
         st.candidates * 3 < st_whole.candidates,
@@ -179,7 +184,8 @@ fn stratified_draw_matches_the_whole_draw_on_the_shared_scenes() {
 
 /// Occlusion culling skips only particles that could not win: the picture is the same bit for
 /// bit with it off, from outside and inside, opaque and translucent, one and four layers, the
-/// atomic and the binned splat, physical and paper mode; and in the opaque views it culls.
+/// atomic and the binned splat, physical and paper mode (that it culls in an opaque view is
+/// `opaque_view_of_deep_cells_agrees_with_the_ray_caster`'s part).
 #[test]
 fn occlusion_culling_changes_no_picture() {
     let views = [
@@ -215,9 +221,6 @@ fn occlusion_culling_changes_no_picture() {
                 let all = |s: &pbvr_core::RenderStats| s.candidates + s.candidates_culled + s.candidates_off_screen;
                 assert_eq!(all(&st_on), all(&st_off), "{what}");
                 assert!(st_on.candidates_off_screen <= st_off.candidates_off_screen, "{what}");
-                if opacity > 0.9 && layers == 1 && mode == Mode::Physical {
-                    assert!(st_on.candidates_culled > 0, "{what}: culls nothing: {st_on:?}");
-                }
             }
         }
     }

@@ -29,9 +29,8 @@ pub const DEPTH_RATIO: f64 = 1.5;
 pub const MIN_SPLIT: f64 = 64.0;
 
 /// Expected candidates above which a piece that crosses only the sides of the frustum (not the
-/// near plane) is not split for them: the sampler draws such a piece as a deep entry, whose
-/// tree skips its off-screen parts lazily (`sample::strata`), so splitting it here would only
-/// cost plan entries.
+/// near plane) and is optically thick is not split for them (see `lazy_sides`): the sampler
+/// draws it as a tree that skips its off-screen parts lazily (`sample::strata`).
 pub const LAZY_SIDES: f64 = 1024.0;
 
 /// Most bisections of one cell (piece numbers are heap numbers and must fit in 32 bits).
@@ -114,8 +113,9 @@ pub fn classify(view: &View, h: &[DVec4; 4]) -> Side {
 pub enum Decision {
     /// It lies outside the frustum: none of its particles can be drawn.
     Drop,
-    /// It straddles the frustum (the near plane, or a side when it draws at most
-    /// [`LAZY_SIDES`]) or spans more than [`DEPTH_RATIO`] of depths: split it.
+    /// It straddles the frustum (the near plane, or a side unless it is left to the sampler's
+    /// tree: over [`LAZY_SIDES`] candidates and optically thick) or spans more than
+    /// [`DEPTH_RATIO`] of depths: split it.
     Split,
     /// It is tight: sample it whole.
     Whole,
@@ -127,11 +127,32 @@ pub fn decide(view: &View, points: &[[f64; 3]; 4], e: f64) -> Decision {
     let h = homogeneous(view, points);
     match classify(view, &h) {
         Side::Outside => Decision::Drop,
-        Side::Straddles if e <= LAZY_SIDES || crosses_near(view, &h) => Decision::Split,
+        Side::Straddles if !lazy_sides(view, &h, e) => Decision::Split,
         Side::Straddles | Side::Inside if depth_ratio(&h) > DEPTH_RATIO => Decision::Split,
         Side::Straddles | Side::Inside => Decision::Whole,
     }
 }
+
+/// Whether a tetrahedron (homogeneous vertices `h`, `e` expected candidates) that crosses only the
+/// sides of the frustum is left whole for the sampler's tree (`sample::strata`) to skip its
+/// off-screen part lazily: it draws more than [`LAZY_SIDES`] and is optically thick (more than
+/// [`LAZY_DEPTH`] candidates per subpixel of its screen rectangle), so most of it may also be
+/// hidden and splitting it here would cost plan entries for nothing. A thin one is split here:
+/// the plan's exact split is finer than the tree's.
+fn lazy_sides(view: &View, h: &[DVec4; 4], e: f64) -> bool {
+    if e <= LAZY_SIDES || crosses_near(view, h) {
+        return false;
+    }
+    let xs = h.map(|v| v.x / v.w);
+    let ys = h.map(|v| v.y / v.w);
+    let span = |v: [f64; 4]| {
+        v.iter().fold(f64::NEG_INFINITY, |a, &b| a.max(b)) - v.iter().fold(f64::INFINITY, |a, &b| a.min(b))
+    };
+    e > LAZY_DEPTH * (span(xs) * span(ys)).max(1.0)
+}
+
+/// Candidates per subpixel of its rectangle above which [`lazy_sides`] leaves a piece whole.
+pub const LAZY_DEPTH: f64 = 1.0;
 
 /// Whether a vertex is nearer than the near plane.
 fn crosses_near(view: &View, h: &[DVec4; 4]) -> bool {
@@ -178,7 +199,7 @@ pub fn split(
             continue;
         }
         let (e, a, zmin) = bound(&p, &h, v);
-        let sides_ok = side == Side::Inside || (e > LAZY_SIDES && !crosses_near(view, &h));
+        let sides_ok = side == Side::Inside || lazy_sides(view, &h, e);
         let tight = sides_ok && depth_ratio(&h) <= DEPTH_RATIO;
         if tight || e <= MIN_SPLIT || depth >= MAX_DEPTH {
             if e > 0.0 {

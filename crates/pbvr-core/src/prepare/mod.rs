@@ -507,9 +507,10 @@ const DEPTH_BINS: usize = 4096;
 /// Most depth buckets: a bucket holds at least 1/MAX_BUCKETS of the plan's candidates.
 const MAX_BUCKETS: f64 = 1024.0;
 
-/// Fewest depth buckets a plan is cut into (where it has that many distinct depth bins): a
-/// bucket holds at most 1/MIN_BUCKETS of the plan's candidates.
-const MIN_BUCKETS: f64 = 24.0;
+/// Sampler chunks per worker a bucket holds at least: the workers meet at the end of every
+/// bucket, and a bucket of a chunk or two each leaves one idle (on rfa_inside, 24 buckets of
+/// 83 k candidates cost a third of the frame against 2 buckets).
+const BUCKET_CHUNKS: usize = 4;
 
 /// Candidates per subpixel a bucket holds at least: refreshing the tiles between buckets reads
 /// each uncovered subpixel once, so this bounds that work by the bucket's own, while keeping
@@ -584,8 +585,8 @@ fn order_front_to_back_if(
 
 /// Sorts the entries (stably, a counting sort) into [`DEPTH_BINS`] log-spaced bins of their
 /// nearest depth and returns the bucket starts: consecutive bins merged until a bucket holds
-/// [`BUCKET_PER_SUBPIXEL`] candidates per subpixel of the view (at least `total /`
-/// [`MAX_BUCKETS`], at most `total /` [`MIN_BUCKETS`]) expected candidates, and the bucket
+/// [`BUCKET_PER_SUBPIXEL`] candidates per subpixel of the view (and at least `total /`
+/// [`MAX_BUCKETS`] and [`BUCKET_CHUNKS`] chunks per worker) expected candidates, and the bucket
 /// depths ([`Plan::bucket_depths`]).
 fn order_front_to_back(all: &mut Entries, total: f64, subpixels: f64) -> (Vec<usize>, Vec<f32>) {
     let n = all.cells.len();
@@ -630,7 +631,9 @@ fn order_front_to_back(all: &mut Entries, total: f64, subpixels: f64) -> (Vec<us
     let mut buckets = vec![0];
     let mut depths = Vec::new();
     let mut acc = 0.0;
-    let least = (BUCKET_PER_SUBPIXEL * subpixels).max(total / MAX_BUCKETS).min(total / MIN_BUCKETS);
+    let least = (BUCKET_PER_SUBPIXEL * subpixels)
+        .max(total / MAX_BUCKETS)
+        .max((BUCKET_CHUNKS * crate::sample::CHUNK as usize * rayon::current_num_threads()) as f64);
     // Bin b holds the depths z with ln(z / lo) / span · DEPTH_BINS < b + 1.
     let bin_end = |b: usize| {
         if span > 0.0 {

@@ -210,7 +210,7 @@ impl Sampler<'_> {
         let single = [0, n];
         let buckets: &[usize] = if plan.buckets.len() >= 2 { &plan.buckets } else { &single };
         let mut st = SampleStats::default();
-        let wide = strata::wide_limit(plan, self.view.width as f64 * self.view.height as f64);
+        let dense = strata::dense(plan, self.view.width as f64 * self.view.height as f64);
         // Parts of deep entries beyond their bucket wait for theirs (only worth it when culling).
         let later = (occlusion.is_some() && self.strata && buckets.len() > 2 && kind != PAPER).then(|| strata::Later {
             lists: (0..buckets.len() - 1).map(|_| std::sync::Mutex::new(Vec::new())).collect(),
@@ -219,7 +219,7 @@ impl Sampler<'_> {
             let range = offsets[buckets[b]]..offsets[buckets[b + 1]];
             let cull = occlusion.as_ref().map(|(t, buffer)| Cull { tiles: (b > 0).then_some(&**t), buffer: *buffer });
             let bucket = Bucket { index: b, later: later.as_ref() };
-            let pass = Pass { plan, offsets, ensemble, kind, cull, bucket, wide };
+            let pass = Pass { plan, offsets, ensemble, kind, cull, bucket, dense };
             if let Some(l) = &later {
                 let waiting = std::mem::take(&mut *l.lists[b].lock().unwrap_or_else(|e| e.into_inner()));
                 st = st + self.sample_deferred(pass, &waiting, make, done);
@@ -234,8 +234,9 @@ impl Sampler<'_> {
         st
     }
 
-    /// Candidates `range` of the prefix sum, in parallel chunks of [`CHUNK`] taken in order
-    /// (front to back: every worker claims the next chunk, so culling sees the nearer ones).
+    /// Candidates `range` of the prefix sum, in parallel chunks of [`CHUNK`]; in a dense plan taken
+    /// in order (front to back: every worker claims the next chunk, so culling sees the nearer
+    /// ones).
     fn sample_range<S: Sink>(
         &self,
         pass: Pass<'_>,
@@ -244,6 +245,18 @@ impl Sampler<'_> {
         done: &(impl Fn(S) + Sync),
     ) -> SampleStats {
         let chunks = (range.end - range.start).div_ceil(CHUNK) as usize;
+        let chunk = |k: usize| {
+            let start = range.start + k as u64 * CHUNK;
+            start..(start + CHUNK).min(range.end)
+        };
+        if !pass.dense {
+            // Nothing much to cull: rayon's halving keeps each worker on its own stretch of the
+            // plan (and of the buffer), which splats faster than interleaved chunks.
+            return (0..chunks)
+                .into_par_iter()
+                .map(|k| self.sample_chunk(pass, chunk(k), make, done))
+                .reduce(SampleStats::default, |a, b| a + b);
+        }
         let next = AtomicUsize::new(0);
         let workers = rayon::current_num_threads().clamp(1, chunks.max(1));
         (0..workers)
@@ -255,9 +268,7 @@ impl Sampler<'_> {
                     if k >= chunks {
                         break st;
                     }
-                    let start = range.start + k as u64 * CHUNK;
-                    let end = (start + CHUNK).min(range.end);
-                    st = st + self.sample_chunk(pass, start..end, make, done);
+                    st = st + self.sample_chunk(pass, chunk(k), make, done);
                 }
             })
             .reduce(SampleStats::default, |a, b| a + b)
@@ -330,7 +341,7 @@ impl Sampler<'_> {
                 let e = plan.stream(piece, ensemble);
                 if kind != PAPER
                     && self.strata
-                    && strata::deep(n, &h, z_near, self.view.width, self.view.height, pass.wide)
+                    && strata::deep(n, &h, z_near, self.view.width, self.view.height, pass.dense)
                 {
                     // A deep entry is drawn whole by the chunk holding its first candidate.
                     if at == offsets[i] {
@@ -369,8 +380,8 @@ struct Pass<'p> {
     kind: u8,
     cull: Option<Cull<'p>>,
     bucket: Bucket<'p>,
-    /// The area above which a node is split as wide (`strata::wide_limit`).
-    wide: f32,
+    /// Whether the plan is dense (`strata::dense`): deep and wide entries are drawn as trees.
+    dense: bool,
 }
 
 /// The bucket being drawn and where deferred parts of deep entries go.

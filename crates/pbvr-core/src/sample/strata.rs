@@ -42,43 +42,39 @@ const MAX_ID: u32 = 1 << 30;
 /// far part).
 pub const DEEP: f32 = 1.0;
 
-/// In a dense plan (see [`wide_limit`]), the rectangle area (subpixels) above which a node is
-/// split, so that what covers part of it can cull that part.
+/// In a dense plan (see [`dense`]), the rectangle area (subpixels) above which a node is split,
+/// so that what covers part of it can cull that part.
 pub const WIDE: f32 = 256.0;
 
 /// Expected candidates per subpixel of the view from which a plan counts as dense: it can cover
-/// the view many times over, so wide nodes are worth splitting. In a sparser plan little is
-/// hidden and splitting wide nodes only costs (rfa_inside: 10 % slower with them, no fewer
-/// candidates; the opaque fighter view: 40 % fewer candidates).
+/// the view many times over, so deep and wide nodes are worth splitting. In a sparser plan little
+/// is hidden and splitting them only costs (rfa_inside: 15 % slower with them, no fewer
+/// candidates; the opaque fighter view: 40 % fewer candidates for the wide ones): there only
+/// nodes across a side of the screen are split, for their off-screen parts.
 pub const DENSE: f64 = 8.0;
 
-/// The rectangle area above which [`worth_splitting`] splits a node in `plan` seen at `subpixels`:
-/// [`WIDE`] in a dense plan, never in a sparse one.
-pub(super) fn wide_limit(plan: &Plan, subpixels: f64) -> f32 {
-    if plan.expected_total >= DENSE * subpixels {
-        WIDE
-    } else {
-        f32::INFINITY
-    }
+/// Whether `plan`, seen at `subpixels`, is dense (see [`DENSE`]).
+pub(super) fn dense(plan: &Plan, subpixels: f64) -> bool {
+    plan.expected_total >= DENSE * subpixels
 }
 
 /// Whether a tetrahedron of `n` candidates over the screen rectangle `r` (of a `width` ×
-/// `height` subpixel view) is worth bisecting: more than [`LEAF`] candidates, and deep (more than
-/// [`DEEP`] per subpixel), wide (over `wide` subpixels, see [`wide_limit`]) or across a side of the
-/// screen (its off-screen part is skipped).
+/// `height` subpixel view) is worth bisecting: more than [`LEAF`] candidates, and across a side
+/// of the screen (its off-screen part is skipped) or, in a `dense` plan, deep (more than [`DEEP`]
+/// per subpixel) or wide (over [`WIDE`] subpixels).
 #[inline]
-fn worth_splitting(n: u32, r: &ScreenRect, width: u32, height: u32, wide: f32) -> bool {
+fn worth_splitting(n: u32, r: &ScreenRect, width: u32, height: u32, dense: bool) -> bool {
     let area = ((r.x1 - r.x0) * (r.y1 - r.y0)).max(1.0);
     let across = r.x0 < 0.0 || r.y0 < 0.0 || r.x1 > width as f32 || r.y1 > height as f32;
-    n > LEAF && (n as f32 > DEEP * area || area > wide || across)
+    n > LEAF && (across || (dense && (n as f32 > DEEP * area || area > WIDE)))
 }
 
 /// Whether an entry of `n` candidates over the tetrahedron with homogeneous subpixel vertices
 /// `h` is drawn as a tree: wholly beyond the near plane (so its parts have bounded screen
 /// rectangles) and [`worth_splitting`].
 #[inline]
-pub(super) fn deep(n: u32, h: &[[f32; 4]; 4], z_near: f32, width: u32, height: u32, wide: f32) -> bool {
-    n > LEAF && rect(h, z_near).is_some_and(|r| worth_splitting(n, &r, width, height, wide))
+pub(super) fn deep(n: u32, h: &[[f32; 4]; 4], z_near: f32, width: u32, height: u32, dense: bool) -> bool {
+    n > LEAF && rect(h, z_near).is_some_and(|r| worth_splitting(n, &r, width, height, dense))
 }
 
 /// A node of an entry's bisection tree.
@@ -188,8 +184,8 @@ struct Entry<'a> {
     cell_scalar: [f32; 4],
     ensemble: u32,
     cull: Option<Cull<'a>>,
-    /// [`wide_limit`] of the plan.
-    wide: f32,
+    /// Whether the plan is [`dense`].
+    dense: bool,
 }
 
 impl Sampler<'_> {
@@ -231,7 +227,7 @@ impl Sampler<'_> {
             cell_scalar: self.scalars.at(self.mesh, plan.cells[i] as usize),
             ensemble,
             cull,
-            wide: pass.wide,
+            dense: pass.dense,
         };
         let limit = later.map_or(f32::INFINITY, |(_, b)| plan.bucket_depths[b]);
         FRONTIER.with_borrow_mut(|heap| {
@@ -280,7 +276,7 @@ impl Sampler<'_> {
             }
         }
         let (width, height) = (self.view.width, self.view.height);
-        let split = node.id < MAX_ID && r.is_some_and(|r| worth_splitting(n, &r, width, height, entry.wide));
+        let split = node.id < MAX_ID && r.is_some_and(|r| worth_splitting(n, &r, width, height, entry.dense));
         if !split {
             self.run_cell::<KIND, S>(node.stream, &g, 0..n, sink, st);
             return;
