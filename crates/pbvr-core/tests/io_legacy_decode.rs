@@ -7,23 +7,12 @@
 //! checks and measures after reading — and to the closed-form volume of the block; and every
 //! fault must be refused with a message naming it.
 
+mod common;
+use common::Rng;
+
 use pbvr_core::io::load_bytes;
 use pbvr_core::{from_arrays, FieldArray, Loaded, MeshArrays};
 use std::path::Path;
-
-/// xorshift64*: small, deterministic.
-struct Rng(u64);
-impl Rng {
-    fn next(&mut self) -> u64 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        self.0.wrapping_mul(0x2545_F491_4F6C_DD1D)
-    }
-    fn unit(&mut self) -> f64 {
-        (self.next() >> 11) as f64 / (1u64 << 53) as f64
-    }
-}
 
 /// The six tetrahedra of a cube (corner bits: x, y, z), one per path from corner 0 to 7.
 const KUHN: [[usize; 4]; 6] = [[0, 1, 3, 7], [0, 1, 5, 7], [0, 2, 3, 7], [0, 2, 6, 7], [0, 4, 5, 7], [0, 4, 6, 7]];

@@ -2,6 +2,9 @@
 //! fixture; `load_bytes` must return (Ok or Err) without panicking, quickly,
 //! and never ask the allocator for more than a bounded block.
 
+mod common;
+use common::Rng;
+
 use pbvr_core::io::load_bytes;
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::path::PathBuf;
@@ -29,20 +32,6 @@ unsafe impl GlobalAlloc for Watch {
 static A: Watch = Watch;
 
 const DATA: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/datasets");
-
-/// xorshift64*: small, deterministic.
-struct Rng(u64);
-impl Rng {
-    fn next(&mut self) -> u64 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        self.0.wrapping_mul(0x2545_F491_4F6C_DD1D)
-    }
-    fn below(&mut self, n: usize) -> usize {
-        (self.next() % n.max(1) as u64) as usize
-    }
-}
 
 #[test]
 fn truncations_and_flips_never_panic_hang_or_overallocate() {

@@ -1,5 +1,6 @@
 //! Helpers shared by the render-level test files: generated slab meshes, scenes
-//! around a camera, flat transfer functions and window means of a picture.
+//! around a camera, flat transfer functions and window means of a picture; a small
+//! deterministic random generator for the reader tests.
 #![allow(dead_code)] // each test file uses its own subset
 
 use glam::DVec3;
@@ -78,4 +79,27 @@ pub fn slab_coverage(cam: &Camera, (x0, y0, win): (u32, u32, u32), level: u32, a
         }
     }
     expect / (n * n) as f64
+}
+
+/// xorshift64*: small, deterministic.
+pub struct Rng(pub u64);
+
+impl Rng {
+    /// The next 64 random bits.
+    pub fn next(&mut self) -> u64 {
+        self.0 ^= self.0 >> 12;
+        self.0 ^= self.0 << 25;
+        self.0 ^= self.0 >> 27;
+        self.0.wrapping_mul(0x2545_F491_4F6C_DD1D)
+    }
+
+    /// Uniform in [0, 1).
+    pub fn unit(&mut self) -> f64 {
+        (self.next() >> 11) as f64 / (1u64 << 53) as f64
+    }
+
+    /// Uniform in 0..n (0 for n = 0).
+    pub fn below(&mut self, n: usize) -> usize {
+        (self.next() % n.max(1) as u64) as usize
+    }
 }
