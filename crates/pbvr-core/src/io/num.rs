@@ -457,12 +457,16 @@ mod tests {
     fn be(v: &[i64], ty: Ty) -> Vec<u8> {
         v.iter()
             .flat_map(|&x| match ty {
+                Ty::I8 => (x as i8).to_be_bytes().to_vec(),
+                Ty::U8 => vec![x as u8],
+                Ty::I16 => (x as i16).to_be_bytes().to_vec(),
+                Ty::U16 => (x as u16).to_be_bytes().to_vec(),
                 Ty::I32 => (x as i32).to_be_bytes().to_vec(),
                 Ty::U32 => (x as u32).to_be_bytes().to_vec(),
                 Ty::I64 => x.to_be_bytes().to_vec(),
-                Ty::U8 => vec![x as u8],
+                Ty::U64 => (x as u64).to_be_bytes().to_vec(),
+                Ty::F32 => (x as f32).to_be_bytes().to_vec(),
                 Ty::F64 => (x as f64).to_be_bytes().to_vec(),
-                _ => unimplemented!(),
             })
             .collect()
     }

@@ -143,12 +143,8 @@ fn lazy_sides(view: &View, h: &[DVec4; 4], e: f64) -> bool {
     if e <= LAZY_SIDES || crosses_near(view, h) {
         return false;
     }
-    let xs = h.map(|v| v.x / v.w);
-    let ys = h.map(|v| v.y / v.w);
-    let span = |v: [f64; 4]| {
-        v.iter().fold(f64::NEG_INFINITY, |a, &b| a.max(b)) - v.iter().fold(f64::INFINITY, |a, &b| a.min(b))
-    };
-    e > LAZY_DEPTH * (span(xs) * span(ys)).max(1.0)
+    let h = h.map(|v| v.as_vec4().to_array());
+    super::ScreenRect::of(&h, view.z_near as f32).is_some_and(|r| e > LAZY_DEPTH * r.area() as f64)
 }
 
 /// Candidates per subpixel of its rectangle above which [`lazy_sides`] leaves a piece whole.

@@ -77,6 +77,12 @@ impl ScreenRect {
         Some(r)
     }
 
+    /// Area in subpixels, at least one.
+    #[inline]
+    pub fn area(&self) -> f32 {
+        ((self.x1 - self.x0) * (self.y1 - self.y0)).max(1.0)
+    }
+
     /// The plan's entry: from world vertices, projected in f64 and rounded to f32 as the sampler
     /// rounds them; all NaN when unbounded.
     fn of_points(view: &View, points: &[[f64; 3]; 4]) -> ScreenRect {
@@ -552,7 +558,7 @@ fn concat(parts: Vec<Part>, mode: Mode, subpixels: f64, mut stats: PrepareStats)
     }
     // Fewer candidates than BUCKET_PER_SUBPIXEL per subpixel cannot cover the view: one bucket,
     // no tile refreshes (the entries are still ordered, with their rectangles).
-    let (buckets, bucket_depths) = match order_front_to_back_if(ordered && n > 0, &mut all, total, subpixels) {
+    let (buckets, bucket_depths) = match (ordered && n > 0).then(|| order_front_to_back(&mut all, total, subpixels)) {
         Some((b, d)) if total >= BUCKET_PER_SUBPIXEL * subpixels => (b, d),
         _ => (vec![0, n], vec![f32::INFINITY]),
     };
@@ -571,16 +577,6 @@ fn concat(parts: Vec<Part>, mode: Mode, subpixels: f64, mut stats: PrepareStats)
         expected_total: total,
         words: None,
     })
-}
-
-/// [`order_front_to_back`] when `ordered`.
-fn order_front_to_back_if(
-    ordered: bool,
-    all: &mut Entries,
-    total: f64,
-    subpixels: f64,
-) -> Option<(Vec<usize>, Vec<f32>)> {
-    ordered.then(|| order_front_to_back(all, total, subpixels))
 }
 
 /// Sorts the entries (stably, a counting sort) into [`DEPTH_BINS`] log-spaced bins of their

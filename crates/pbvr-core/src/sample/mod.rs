@@ -399,12 +399,6 @@ struct Cull<'a> {
     buffer: &'a dyn Coverage,
 }
 
-/// The screen rectangle of homogeneous subpixel vertices `h` (see [`ScreenRect::of`]).
-#[inline]
-fn rect(h: &[[f32; 4]; 4], z_near: f32) -> Option<ScreenRect> {
-    ScreenRect::of(h, z_near)
-}
-
 /// The depth every particle of a tetrahedron with rectangle `r` is at least: particle depths are
 /// f32 interpolations of the vertex depths, so less a margin for their rounding.
 #[inline]

@@ -21,7 +21,7 @@
 //! between depth buckets cannot. Parts beyond the current bucket's depth wait
 //! in that bucket's list ([`Later`]).
 
-use super::{near_limit, rect, Cull, Pass, SampleStats, Sampler, Sink};
+use super::{hidden, near_limit, Cull, Pass, SampleStats, Sampler, Sink};
 use crate::prepare::clip::{halves, homogeneous, longest_edge, scalars_at};
 use crate::prepare::{Plan, ScreenRect, WHOLE};
 use crate::splat::pack;
@@ -64,7 +64,7 @@ pub(super) fn dense(plan: &Plan, subpixels: f64) -> bool {
 /// per subpixel) or wide (over [`WIDE`] subpixels).
 #[inline]
 fn worth_splitting(n: u32, r: &ScreenRect, width: u32, height: u32, dense: bool) -> bool {
-    let area = ((r.x1 - r.x0) * (r.y1 - r.y0)).max(1.0);
+    let area = r.area();
     let across = r.x0 < 0.0 || r.y0 < 0.0 || r.x1 > width as f32 || r.y1 > height as f32;
     n > LEAF && (across || (dense && (n as f32 > DEEP * area || area > WIDE)))
 }
@@ -74,7 +74,7 @@ fn worth_splitting(n: u32, r: &ScreenRect, width: u32, height: u32, dense: bool)
 /// rectangles) and [`worth_splitting`].
 #[inline]
 pub(super) fn deep(n: u32, h: &[[f32; 4]; 4], z_near: f32, width: u32, height: u32, dense: bool) -> bool {
-    n > LEAF && rect(h, z_near).is_some_and(|r| worth_splitting(n, &r, width, height, dense))
+    n > LEAF && ScreenRect::of(h, z_near).is_some_and(|r| worth_splitting(n, &r, width, height, dense))
 }
 
 /// A node of an entry's bisection tree.
@@ -261,10 +261,9 @@ impl Sampler<'_> {
         if n == 0 {
             return;
         }
-        let scalar = scalars_at(&node.weights, entry.cell_scalar);
-        let (g, h) = self.consts_of(entry.word, &node.h, scalar, entry.k);
+        let h = node.h.map(|v| v.map(|c| c as f32));
         let z_near = self.view.z_near as f32;
-        let r = rect(&h, z_near);
+        let r = ScreenRect::of(&h, z_near);
         if self.off_screen(&h, r.as_ref(), z_near) {
             st.off_screen += n as u64;
             return;
@@ -278,6 +277,8 @@ impl Sampler<'_> {
         let (width, height) = (self.view.width, self.view.height);
         let split = node.id < MAX_ID && r.is_some_and(|r| worth_splitting(n, &r, width, height, entry.dense));
         if !split {
+            let scalar = scalars_at(&node.weights, entry.cell_scalar);
+            let (g, _) = self.consts_of(entry.word, &node.h, scalar, entry.k);
             self.run_cell::<KIND, S>(node.stream, &g, 0..n, sink, st);
             return;
         }
@@ -314,7 +315,7 @@ impl Sampler<'_> {
         if !(limit > 0.0) {
             return false;
         }
-        if cull.tiles.is_some_and(|t| t.occludes(r.x0, r.y0, r.x1, r.y1, r.zmin, r.zmin - limit)) {
+        if cull.tiles.is_some_and(|t| hidden(t, r)) {
             return true;
         }
         let col = |v: f32, n: u32| (v.max(0.0) as u32).min(n - 1);
