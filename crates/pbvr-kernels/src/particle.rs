@@ -56,6 +56,9 @@ pub enum Outcome {
     Rejected,
     /// Accepted but off-screen.
     OffScreen,
+    /// On screen behind what its subpixel already holds (only from [`candidate_unless`]'s early
+    /// depth test): neither weighed nor tested for acceptance.
+    Hidden,
     /// Accepted and on screen: its subpixel, depth and scalar.
     Drawn {
         /// Row-major subpixel index.
@@ -71,8 +74,47 @@ pub enum Outcome {
 /// (physical) from its table.
 #[inline(always)]
 pub fn candidate(f: &FrameConsts, cell: &CellConsts, j: u32, weight: impl Fn(f32) -> f32) -> Outcome {
+    candidate_unless::<false>(f, cell, j, weight, |_, _| false)
+}
+
+/// [`candidate`] with an early depth test when `EARLY`: the candidate is placed and projected
+/// first, and if it lands on subpixel `index` at depth `z` with `hidden(index, z)` (the subpixel
+/// already holds what no particle at depth `z` can beat) it is [`Outcome::Hidden`] without its
+/// scalar, weight or acceptance test. Every other outcome is [`candidate`]'s, bit for bit: the
+/// same words feed the same arithmetic, only its order differs (orthographic and paper
+/// acceptance come after the projection). Without `EARLY` it is [`candidate`] (acceptance
+/// first where the camera allows, so rejected candidates are never projected).
+#[inline(always)]
+pub fn candidate_unless<const EARLY: bool>(
+    f: &FrameConsts,
+    cell: &CellConsts,
+    j: u32,
+    weight: impl Fn(f32) -> f32,
+    hidden: impl Fn(u32, f32) -> bool,
+) -> Outcome {
     let r = particle_words(f.seed, cell.cell, f.ensemble, j);
     let b = fold(unit(r[0]), unit(r[1]), unit(r[2]));
+    // Position, near-plane clip and subpixel: `None` when nearer than the near plane.
+    let project = || {
+        let h = cell.position.at(b);
+        let z = h[2];
+        if !(z >= f.z_near) {
+            return None;
+        }
+        let (x, y) = subpixel(h);
+        Some((x, y, z))
+    };
+    let early = if EARLY {
+        let Some((x, y, z)) = project() else {
+            return Outcome::Rejected;
+        };
+        if subpixel_index(x, y, f.width, f.height).is_some_and(|index| hidden(index, z)) {
+            return Outcome::Hidden;
+        }
+        Some((x, y, z))
+    } else {
+        None
+    };
     let s = cell.scalar.at(b);
     let w = weight(s);
     let u = unit(r[3]);
@@ -83,12 +125,9 @@ pub fn candidate(f: &FrameConsts, cell: &CellConsts, j: u32, weight: impl Fn(f32
     if perspective.is_none() && !accept(u, w, cell.k) {
         return Outcome::Rejected;
     }
-    let h = cell.position.at(b);
-    let z = h[2];
-    if !(z >= f.z_near) {
+    let Some((x, y, z)) = early.or_else(project) else {
         return Outcome::Rejected;
-    }
-    let (x, y) = subpixel(h);
+    };
     if let Some(p) = perspective {
         if !(u < perspective_ratio(w, cell.k, x, y, z, p)) {
             return Outcome::Rejected;
@@ -97,5 +136,60 @@ pub fn candidate(f: &FrameConsts, cell: &CellConsts, j: u32, weight: impl Fn(f32
     match subpixel_index(x, y, f.width, f.height) {
         Some(index) => Outcome::Drawn { index, depth: z, scalar: s },
         None => Outcome::OffScreen,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::hash::particle_words;
+
+    /// A cell straddling the near plane and the screen's sides, so every outcome occurs.
+    fn cell(seed: u32) -> CellConsts {
+        let w = |k: u32| unit(particle_words(seed, 7, 0, k)[0]);
+        let h = [0u32, 1, 2, 3].map(|v| {
+            let z = 0.2 + 3.0 * w(4 * v);
+            [(w(4 * v + 1) * 140.0 - 20.0) * z, (w(4 * v + 2) * 100.0 - 10.0) * z, z, z]
+        });
+        let s = [0u32, 1, 2, 3].map(|v| w(40 + v));
+        CellConsts { cell: 5, scalar: Linear::<f32>::new(s), position: Linear::<[f32; 4]>::new(h), k: 0.8 }
+    }
+
+    #[test]
+    fn the_early_depth_test_changes_only_what_it_hides() {
+        let p = Perspective { cx: 50.0, cy: 40.0, c: 1e-3 };
+        for density in [Density::Paper, Density::Orthographic, Density::Perspective(p)] {
+            let f = FrameConsts { seed: 3, ensemble: 2, width: 100, height: 80, z_near: 0.5, density };
+            let mut seen = [0u32; 4];
+            for seed in 0..8 {
+                let g = cell(seed);
+                let weight = |s: f32| s.clamp(0.0, 1.0);
+                // An arbitrary hiding rule of the subpixel and depth.
+                let hidden = |i: u32, z: f32| (i ^ z.to_bits() >> 7) % 3 == 0;
+                for j in 0..2000 {
+                    let plain = candidate(&f, &g, j, weight);
+                    let early = candidate_unless::<true>(&f, &g, j, weight, hidden);
+                    let none = candidate_unless::<true>(&f, &g, j, weight, |_, _| false);
+                    assert_eq!(none, plain, "{density:?} j {j}");
+                    match (plain, early) {
+                        (Outcome::Drawn { index, depth, .. }, Outcome::Hidden) => {
+                            assert!(hidden(index, depth));
+                            seen[0] += 1;
+                        }
+                        (Outcome::Drawn { index, depth, .. }, e) => {
+                            assert!(!hidden(index, depth) && e == plain, "{density:?} j {j}");
+                            seen[1] += 1;
+                        }
+                        // Rejected or off-screen: hidden only if it was on screen.
+                        (_, Outcome::Hidden) => seen[2] += 1,
+                        (_, e) => {
+                            assert_eq!(e, plain, "{density:?} j {j}");
+                            seen[3] += 1;
+                        }
+                    }
+                }
+            }
+            assert!(seen.iter().all(|&n| n > 50), "{density:?}: every case occurs {seen:?}");
+        }
     }
 }

@@ -15,7 +15,7 @@ use crate::resolve::layers::resolve_layers_into;
 use crate::resolve::resolve_into;
 use crate::sample::{BatchSink, Sampler, Sink};
 use crate::splat::binned::{Binner, BIN_CAPACITY};
-use crate::splat::layers::LayerBuffer;
+use crate::splat::layers::{LayerBuffer, SplatTarget};
 use crate::splat::tiles::{Coverage, Tiles};
 use crate::splat::Batch;
 use crate::splat::{Splat, SplatBuffer};
@@ -80,6 +80,11 @@ impl Sink for PooledBinner<'_> {
         if let Some(b) = self.binner.as_mut() {
             b.push(s, self.buffer);
         }
+    }
+
+    #[inline(always)]
+    fn hides(&self, index: u32, depth: f32) -> bool {
+        self.buffer.holds_before(index, crate::splat::pack(depth, 0.0))
     }
 }
 

@@ -16,7 +16,7 @@ use crate::splat::{pack, Batch, Splat};
 use glam::DVec3;
 use pbvr_kernels::accept::Perspective;
 use pbvr_kernels::fold::Linear;
-use pbvr_kernels::particle::{candidate, CellConsts, Density, FrameConsts, Outcome};
+use pbvr_kernels::particle::{candidate_unless, CellConsts, Density, FrameConsts, Outcome};
 use rayon::prelude::*;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
@@ -26,6 +26,15 @@ mod strata;
 pub trait Sink {
     /// Takes one accepted on-screen particle.
     fn put(&mut self, s: Splat);
+
+    /// Whether a particle at `depth` on subpixel `index` can no longer enter what the sink
+    /// splats into (it already holds nearer ones there): the early depth test of occlusion
+    /// culling. `false` where unknown (the default).
+    #[inline(always)]
+    fn hides(&self, index: u32, depth: f32) -> bool {
+        let _ = (index, depth);
+        false
+    }
 }
 
 /// A batch bound to its buffer.
@@ -40,6 +49,11 @@ impl<T: SplatTarget> Sink for BatchSink<'_, T> {
     #[inline(always)]
     fn put(&mut self, s: Splat) {
         self.batch.push(s, self.buffer);
+    }
+
+    #[inline(always)]
+    fn hides(&self, index: u32, depth: f32) -> bool {
+        self.buffer.holds_before(index, pack(depth, 0.0))
     }
 }
 
@@ -150,8 +164,27 @@ impl Sampler<'_> {
         }
     }
 
+    /// Candidates `range` of the entry with constants `g` into `sink`; with `early`, each is
+    /// first tested against what the sink already holds ([`candidate_unless`]): a hidden one is
+    /// counted culled, not generated (exact: it would have lost its depth test).
     #[inline(always)]
     fn run_cell<const KIND: u8, S: Sink>(
+        &self,
+        ensemble: u32,
+        g: &CellConsts,
+        range: std::ops::Range<u32>,
+        early: bool,
+        sink: &mut S,
+        st: &mut SampleStats,
+    ) {
+        if early {
+            return self.run_cell_as::<KIND, true, S>(ensemble, g, range, sink, st);
+        }
+        self.run_cell_as::<KIND, false, S>(ensemble, g, range, sink, st)
+    }
+
+    #[inline(always)]
+    fn run_cell_as<const KIND: u8, const EARLY: bool, S: Sink>(
         &self,
         ensemble: u32,
         g: &CellConsts,
@@ -162,7 +195,12 @@ impl Sampler<'_> {
         let f = self.frame::<KIND>(ensemble);
         st.candidates += (range.end - range.start) as u64;
         for j in range {
-            match candidate(&f, g, j, |s| self.weight.eval(s)[0]) {
+            let outcome = candidate_unless::<EARLY>(&f, g, j, |s| self.weight.eval(s)[0], |i, z| sink.hides(i, z));
+            match outcome {
+                Outcome::Hidden => {
+                    st.candidates -= 1;
+                    st.culled += 1;
+                }
                 Outcome::Rejected => {}
                 Outcome::OffScreen => st.accepted += 1,
                 Outcome::Drawn { index, depth, scalar } => {
@@ -318,6 +356,8 @@ impl Sampler<'_> {
             return SampleStats::default();
         }
         let z_near = self.view.z_near as f32;
+        // The early depth test pays where much is hidden: with culling, in dense plans.
+        let early = cull.is_some() && pass.dense;
         let mut i = offsets.partition_point(|&o| o <= start) - 1;
         let mut sink = make();
         let mut st = SampleStats::default();
@@ -353,9 +393,9 @@ impl Sampler<'_> {
                     }
                 } else {
                     match kind {
-                        PAPER => self.run_cell::<PAPER, S>(e, &g, range, &mut sink, &mut st),
-                        ORTHO => self.run_cell::<ORTHO, S>(e, &g, range, &mut sink, &mut st),
-                        _ => self.run_cell::<PERSP, S>(e, &g, range, &mut sink, &mut st),
+                        PAPER => self.run_cell::<PAPER, S>(e, &g, range, early, &mut sink, &mut st),
+                        ORTHO => self.run_cell::<ORTHO, S>(e, &g, range, early, &mut sink, &mut st),
+                        _ => self.run_cell::<PERSP, S>(e, &g, range, early, &mut sink, &mut st),
                     }
                 }
                 at = cell_end;

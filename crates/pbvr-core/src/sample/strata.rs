@@ -279,7 +279,7 @@ impl Sampler<'_> {
         if !split {
             let scalar = scalars_at(&node.weights, entry.cell_scalar);
             let (g, _) = self.consts_of(entry.word, &node.h, scalar, entry.k);
-            self.run_cell::<KIND, S>(node.stream, &g, 0..n, sink, st);
+            self.run_cell::<KIND, S>(node.stream, &g, 0..n, entry.cull.is_some() && entry.dense, sink, st);
             return;
         }
         let (i, j) = longest_edge(&node.points);

@@ -17,12 +17,21 @@ use crate::limits::{MAX_LAYERS, MAX_LAYER_BYTES};
 pub trait SplatTarget: Sync {
     /// Splats a batch of particles.
     fn splat(&self, batch: &[Splat]);
+
+    /// Whether subpixel `index` holds all its slots (one, or K layers) with keys below `limit`:
+    /// then no particle of key `limit` or more can enter (keys only fall), now or later.
+    fn holds_before(&self, index: u32, limit: u64) -> bool;
 }
 
 impl SplatTarget for SplatBuffer {
     #[inline]
     fn splat(&self, batch: &[Splat]) {
         super::splat(batch, self)
+    }
+
+    #[inline(always)]
+    fn holds_before(&self, index: u32, limit: u64) -> bool {
+        self.data[index as usize].load(Ordering::Relaxed) < limit
     }
 }
 
@@ -149,6 +158,13 @@ impl SplatTarget for LayerBuffer {
         for s in batch {
             self.insert(s.index, s.key);
         }
+    }
+
+    /// The K-th slot below `limit` (a key ≥ the last slot is dropped by [`LayerBuffer::insert`]).
+    #[inline(always)]
+    fn holds_before(&self, index: u32, limit: u64) -> bool {
+        let k = self.layers as usize;
+        self.data[index as usize * k + k - 1].load(Ordering::Relaxed) < limit
     }
 }
 
