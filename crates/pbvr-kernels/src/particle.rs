@@ -165,7 +165,7 @@ mod tests {
                 let g = cell(seed);
                 let weight = |s: f32| s.clamp(0.0, 1.0);
                 // An arbitrary hiding rule of the subpixel and depth.
-                let hidden = |i: u32, z: f32| (i ^ z.to_bits() >> 7) % 3 == 0;
+                let hidden = |i: u32, z: f32| (i ^ z.to_bits() >> 7).is_multiple_of(3);
                 for j in 0..2000 {
                     let plain = candidate(&f, &g, j, weight);
                     let early = candidate_unless::<true>(&f, &g, j, weight, hidden);
