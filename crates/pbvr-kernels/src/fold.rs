@@ -6,22 +6,27 @@
 
 /// Rocchini & Cignoni (2000) cube folding: three uniforms in the unit cube to barycentric
 /// weights (of vertices 1, 2, 3; vertex 0 gets the rest) uniform in the tetrahedron.
+///
+/// Written with selects rather than branches (every case is computed, one is kept): the same
+/// arithmetic as the two-branch form, so the same bits, and no unpredictable branch, so a run
+/// of candidates vectorises ([`crate::particle::candidates_unless`]).
 #[inline(always)]
-pub fn fold(mut s: f32, mut t: f32, mut u: f32) -> [f32; 3] {
-    if s + t > 1.0 {
-        s = 1.0 - s;
-        t = 1.0 - t;
+pub fn fold(s: f32, t: f32, u: f32) -> [f32; 3] {
+    // Fold across the plane s + t = 1.
+    let c1 = s + t > 1.0;
+    let (s, t) = (if c1 { 1.0 - s } else { s }, if c1 { 1.0 - t } else { t });
+    // Then across t + u = 1, or else across s + t + u = 1.
+    let c2 = t + u > 1.0;
+    let c3 = s + t + u > 1.0;
+    let across_tu = [s, 1.0 - u, 1.0 - s - t];
+    let across_stu = [1.0 - t - u, t, s + t + u - 1.0];
+    if c2 {
+        across_tu
+    } else if c3 {
+        across_stu
+    } else {
+        [s, t, u]
     }
-    if t + u > 1.0 {
-        let tmp = u;
-        u = 1.0 - s - t;
-        t = 1.0 - tmp;
-    } else if s + t + u > 1.0 {
-        let tmp = u;
-        u = s + t + u - 1.0;
-        s = 1.0 - t - tmp;
-    }
-    [s, t, u]
 }
 
 /// One cell's constants: vertex 0's value and the differences to vertices 1..3, for a value

@@ -139,6 +139,77 @@ pub fn candidate_unless<const EARLY: bool>(
     }
 }
 
+/// Candidates per [`candidates_unless`] block.
+pub const LANES: usize = 8;
+
+/// What became of a block of [`LANES`] consecutive candidates: bit `l` of each mask is
+/// candidate `j0 + l`.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Lanes {
+    /// Hidden by the early depth test ([`Outcome::Hidden`]).
+    pub hidden: u32,
+    /// Accepted, on screen or off ([`Outcome::OffScreen`] or [`Outcome::Drawn`]).
+    pub accepted: u32,
+    /// Accepted and on screen ([`Outcome::Drawn`]): `index`, `depth` and `scalar` hold it.
+    pub drawn: u32,
+    /// Row-major subpixel index per lane.
+    pub index: [u32; LANES],
+    /// View depth per lane.
+    pub depth: [f32; LANES],
+    /// Interpolated scalar per lane.
+    pub scalar: [f32; LANES],
+}
+
+/// Candidates `j0 .. j0 + LANES` of `cell` side by side: lane `l` has exactly the outcome of
+/// [`candidate_unless`]`::<EARLY>(f, cell, j0 + l, weight, hidden)` (the same functions on the
+/// same words; only the order of evaluation differs, and every lane is carried through every
+/// step with masks instead of branches, so the steps vectorise). `hidden` is asked only for
+/// lanes on screen beyond the near plane.
+#[inline(always)]
+pub fn candidates_unless<const EARLY: bool>(
+    f: &FrameConsts,
+    cell: &CellConsts,
+    j0: u32,
+    weight: impl Fn(f32) -> f32,
+    hidden: impl Fn(u32, f32) -> bool,
+) -> Lanes {
+    let mut out = Lanes::default();
+    let (mut x, mut y, mut u, mut near, mut on) = ([0f32; LANES], [0f32; LANES], [0f32; LANES], 0u32, 0u32);
+    for l in 0..LANES {
+        let r = particle_words(f.seed, cell.cell, f.ensemble, j0.wrapping_add(l as u32));
+        let b = fold(unit(r[0]), unit(r[1]), unit(r[2]));
+        u[l] = unit(r[3]);
+        out.scalar[l] = cell.scalar.at(b);
+        let h = cell.position.at(b);
+        out.depth[l] = h[2];
+        (x[l], y[l]) = subpixel(h);
+        near |= ((h[2] >= f.z_near) as u32) << l;
+        let index = subpixel_index(x[l], y[l], f.width, f.height);
+        on |= (index.is_some() as u32) << l;
+        out.index[l] = index.unwrap_or(0);
+    }
+    let visible = near & on;
+    if EARLY {
+        for l in 0..LANES {
+            if visible >> l & 1 == 1 && hidden(out.index[l], out.depth[l]) {
+                out.hidden |= 1 << l;
+            }
+        }
+    }
+    let mut accepted = 0u32;
+    for l in 0..LANES {
+        let w = weight(out.scalar[l]);
+        let ok = match f.density {
+            Density::Perspective(p) => u[l] < perspective_ratio(w, cell.k, x[l], y[l], out.depth[l], p),
+            _ => accept(u[l], w, cell.k),
+        };
+        accepted |= (ok as u32) << l;
+    }
+    out.accepted = accepted & near & !out.hidden;
+    out.drawn = out.accepted & on;
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -190,6 +261,49 @@ mod tests {
                 }
             }
             assert!(seen.iter().all(|&n| n > 50), "{density:?}: every case occurs {seen:?}");
+        }
+    }
+
+    /// Lane by lane, a block is the single-candidate rule, early test on and off.
+    #[test]
+    fn a_block_is_its_candidates_one_by_one() {
+        let p = Perspective { cx: 50.0, cy: 40.0, c: 1e-3 };
+        for density in [Density::Paper, Density::Orthographic, Density::Perspective(p)] {
+            let f = FrameConsts { seed: 11, ensemble: 1, width: 100, height: 80, z_near: 0.5, density };
+            let mut hits = 0;
+            for seed in 0..8 {
+                let g = cell(seed);
+                let weight = |s: f32| s.clamp(0.0, 1.0);
+                let hidden = |i: u32, z: f32| (i ^ z.to_bits() >> 5).is_multiple_of(4);
+                for j0 in (0..4000).step_by(LANES) {
+                    let a = candidates_unless::<true>(&f, &g, j0, weight, hidden);
+                    let b = candidates_unless::<false>(&f, &g, j0, weight, hidden);
+                    for (lanes, early) in [(a, true), (b, false)] {
+                        for l in 0..LANES {
+                            let j = j0 + l as u32;
+                            let one = if early {
+                                candidate_unless::<true>(&f, &g, j, weight, hidden)
+                            } else {
+                                candidate(&f, &g, j, weight)
+                            };
+                            let bit = |m: u32| m >> l & 1 == 1;
+                            let got = if bit(lanes.hidden) {
+                                Outcome::Hidden
+                            } else if bit(lanes.drawn) {
+                                hits += 1;
+                                Outcome::Drawn { index: lanes.index[l], depth: lanes.depth[l], scalar: lanes.scalar[l] }
+                            } else if bit(lanes.accepted) {
+                                Outcome::OffScreen
+                            } else {
+                                Outcome::Rejected
+                            };
+                            // Bit for bit (the f32 fields compare exactly here: no NaN is drawn).
+                            assert_eq!(got, one, "{density:?} early {early} j {j}");
+                        }
+                    }
+                }
+            }
+            assert!(hits > 1000, "{density:?}: {hits} drawn");
         }
     }
 }

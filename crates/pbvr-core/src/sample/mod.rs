@@ -16,7 +16,7 @@ use crate::splat::{pack, Batch, Splat};
 use glam::DVec3;
 use pbvr_kernels::accept::Perspective;
 use pbvr_kernels::fold::Linear;
-use pbvr_kernels::particle::{candidate_unless, CellConsts, Density, FrameConsts, Outcome};
+use pbvr_kernels::particle::{candidate_unless, candidates_unless, CellConsts, Density, FrameConsts, Outcome, LANES};
 use rayon::prelude::*;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
@@ -167,8 +167,43 @@ impl Sampler<'_> {
     /// Candidates `range` of the entry with constants `g` into `sink`; with `early`, each is
     /// first tested against what the sink already holds ([`candidate_unless`]): a hidden one is
     /// counted culled, not generated (exact: it would have lost its depth test).
+    /// On x86-64 CPUs with AVX2 the loop is compiled for it too (8 lanes a vector instead of
+    /// 4): the same operations, so the same bits (no fused multiply-add is enabled).
     #[inline(always)]
     fn run_cell<const KIND: u8, S: Sink>(
+        &self,
+        ensemble: u32,
+        g: &CellConsts,
+        range: std::ops::Range<u32>,
+        early: bool,
+        sink: &mut S,
+        st: &mut SampleStats,
+    ) {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2, the only feature `run_cell_avx2` is compiled for.
+            return unsafe { self.run_cell_avx2::<KIND, S>(ensemble, g, range, early, sink, st) };
+        }
+        self.run_cell_in::<KIND, S>(ensemble, g, range, early, sink, st)
+    }
+
+    /// [`Sampler::run_cell`] compiled with AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn run_cell_avx2<const KIND: u8, S: Sink>(
+        &self,
+        ensemble: u32,
+        g: &CellConsts,
+        range: std::ops::Range<u32>,
+        early: bool,
+        sink: &mut S,
+        st: &mut SampleStats,
+    ) {
+        self.run_cell_in::<KIND, S>(ensemble, g, range, early, sink, st)
+    }
+
+    #[inline(always)]
+    fn run_cell_in<const KIND: u8, S: Sink>(
         &self,
         ensemble: u32,
         g: &CellConsts,
@@ -193,10 +228,27 @@ impl Sampler<'_> {
         st: &mut SampleStats,
     ) {
         let f = self.frame::<KIND>(ensemble);
+        let weight = |s: f32| self.weight.eval(s)[0];
         st.candidates += (range.end - range.start) as u64;
-        for j in range {
-            let outcome = candidate_unless::<EARLY>(&f, g, j, |s| self.weight.eval(s)[0], |i, z| sink.hides(i, z));
-            match outcome {
+        // Whole blocks of LANES side by side, the rest one by one: the same outcomes.
+        let blocks = (range.end - range.start) / LANES as u32;
+        let tail = range.start + blocks * LANES as u32;
+        for j0 in (range.start..tail).step_by(LANES) {
+            let o = candidates_unless::<EARLY>(&f, g, j0, weight, |i, z| sink.hides(i, z));
+            let hidden = o.hidden.count_ones() as u64;
+            st.candidates -= hidden;
+            st.culled += hidden;
+            st.accepted += o.accepted.count_ones() as u64;
+            st.drawn += o.drawn.count_ones() as u64;
+            let mut drawn = o.drawn;
+            while drawn != 0 {
+                let l = drawn.trailing_zeros() as usize;
+                drawn &= drawn - 1;
+                sink.put(Splat { index: o.index[l], key: pack(o.depth[l], o.scalar[l]) });
+            }
+        }
+        for j in tail..range.end {
+            match candidate_unless::<EARLY>(&f, g, j, weight, |i, z| sink.hides(i, z)) {
                 Outcome::Hidden => {
                     st.candidates -= 1;
                     st.culled += 1;
