@@ -16,7 +16,9 @@
 //! - [`key`]: the subpixel key packings (u64 depth|scalar; portable u32 depth|scalar index);
 //! - [`lut`]: lookup-table indexing;
 //! - [`resolve`]: subpixels to a pixel (mean, ζ depth enhancement);
-//! - [`particle`]: the whole per-candidate rule composed from the above.
+//! - [`particle`]: the whole per-candidate rule composed from the above, one candidate at a time
+//!   ([`particle::candidate`], with an optional early depth test: [`particle::candidate_unless`])
+//!   or [`particle::LANES`] side by side ([`particle::candidates_unless`], the same outcomes).
 //!
 //! The contract is executable: `golden/vectors.json` holds inputs and the exact outputs of an
 //! independent implementation (`scripts/golden_vectors.py`, IEEE single precision emulated in

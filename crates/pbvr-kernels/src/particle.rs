@@ -156,7 +156,8 @@ pub struct Lanes {
     pub index: [u32; LANES],
     /// View depth per lane.
     pub depth: [f32; LANES],
-    /// Interpolated scalar per lane.
+    /// Interpolated scalar per lane (left 0 when every lane is hidden or nearer than the near
+    /// plane: the block is then returned before its lanes are weighed).
     pub scalar: [f32; LANES],
 }
 
@@ -175,12 +176,12 @@ pub fn candidates_unless<const EARLY: bool>(
 ) -> Lanes {
     let mut out = Lanes::default();
     let (mut x, mut y, mut u, mut near, mut on) = ([0f32; LANES], [0f32; LANES], [0f32; LANES], 0u32, 0u32);
+    let mut b = [[0f32; 3]; LANES];
     for l in 0..LANES {
         let r = particle_words(f.seed, cell.cell, f.ensemble, j0.wrapping_add(l as u32));
-        let b = fold(unit(r[0]), unit(r[1]), unit(r[2]));
+        b[l] = fold(unit(r[0]), unit(r[1]), unit(r[2]));
         u[l] = unit(r[3]);
-        out.scalar[l] = cell.scalar.at(b);
-        let h = cell.position.at(b);
+        let h = cell.position.at(b[l]);
         out.depth[l] = h[2];
         (x[l], y[l]) = subpixel(h);
         near |= ((h[2] >= f.z_near) as u32) << l;
@@ -195,6 +196,13 @@ pub fn candidates_unless<const EARLY: bool>(
                 out.hidden |= 1 << l;
             }
         }
+        // No lane left to weigh (the common case behind an opaque front): nothing is accepted.
+        if near & !out.hidden == 0 {
+            return out;
+        }
+    }
+    for l in 0..LANES {
+        out.scalar[l] = cell.scalar.at(b[l]);
     }
     let mut accepted = 0u32;
     for l in 0..LANES {
@@ -264,19 +272,24 @@ mod tests {
         }
     }
 
-    /// Lane by lane, a block is the single-candidate rule, early test on and off.
+    /// Lane by lane, a block is the single-candidate rule, early test on and off (hiding a
+    /// quarter of the candidates, and all but a sixteenth: then whole blocks are hidden).
     #[test]
     fn a_block_is_its_candidates_one_by_one() {
         let p = Perspective { cx: 50.0, cy: 40.0, c: 1e-3 };
-        for density in [Density::Paper, Density::Orthographic, Density::Perspective(p)] {
+        for (density, rare) in [Density::Paper, Density::Orthographic, Density::Perspective(p)]
+            .into_iter()
+            .flat_map(|d| [(d, true), (d, false)])
+        {
             let f = FrameConsts { seed: 11, ensemble: 1, width: 100, height: 80, z_near: 0.5, density };
-            let mut hits = 0;
+            let (mut hits, mut whole) = (0, 0);
             for seed in 0..8 {
                 let g = cell(seed);
                 let weight = |s: f32| s.clamp(0.0, 1.0);
-                let hidden = |i: u32, z: f32| (i ^ z.to_bits() >> 5).is_multiple_of(4);
+                let hidden = |i: u32, z: f32| (i ^ z.to_bits() >> 5).is_multiple_of(4) == rare;
                 for j0 in (0..4000).step_by(LANES) {
                     let a = candidates_unless::<true>(&f, &g, j0, weight, hidden);
+                    whole += (a.hidden == (1 << LANES) - 1) as u32;
                     let b = candidates_unless::<false>(&f, &g, j0, weight, hidden);
                     for (lanes, early) in [(a, true), (b, false)] {
                         for l in 0..LANES {
@@ -304,6 +317,7 @@ mod tests {
                 }
             }
             assert!(hits > 1000, "{density:?}: {hits} drawn");
+            assert!(rare || whole > 100, "{density:?}: {whole} whole blocks hidden");
         }
     }
 }
