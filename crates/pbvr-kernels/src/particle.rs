@@ -201,8 +201,8 @@ pub fn candidates_unless<const EARLY: bool>(
             return out;
         }
     }
-    for l in 0..LANES {
-        out.scalar[l] = cell.scalar.at(b[l]);
+    for (s, b) in out.scalar.iter_mut().zip(b) {
+        *s = cell.scalar.at(b);
     }
     let mut accepted = 0u32;
     for l in 0..LANES {
