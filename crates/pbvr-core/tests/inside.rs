@@ -225,3 +225,51 @@ fn occlusion_culling_changes_no_picture() {
         }
     }
 }
+
+/// An opaque block filling the view, seen obliquely (its front at many depths), drawn in ten
+/// depth buckets: every tile is covered before the last few, which then lie behind the farthest
+/// covered depth and are skipped whole. The picture is the same bit for bit with culling off
+/// (nearest-only and two layers, both splats), and most candidates are culled. (That a skipped
+/// bucket holds only hidden entries is `sample::tests::a_bucket_behind_covered_tiles_is_hidden_
+/// entry_by_entry`.)
+#[test]
+fn a_covered_view_skips_what_lies_behind_and_changes_no_picture() {
+    let mesh = block_with(Block { dims: [8, 8, 8], lo: [-1.0; 3], hi: [1.0; 3] }, |p| 0.5 + 0.25 * p[0] - 0.2 * p[1]);
+    let tf = TransferFunction::new(
+        [0.0, 1.0],
+        vec![(0.0, [0.1, 0.2, 0.9]), (0.5, [0.9, 0.9, 0.9]), (1.0, [0.9, 0.1, 0.1])],
+        vec![(0.0, 0.95), (1.0, 0.95)],
+        0.3,
+    )
+    .unwrap();
+    let cam = Camera::new(
+        DVec3::new(-1.3, -1.5, 1.2),
+        DVec3::new(-0.6, -0.6, 0.5),
+        DVec3::Z,
+        Projection::Perspective { view_angle: 30.0 },
+        160,
+        120,
+    )
+    .unwrap();
+    for (layers, kind) in [(1, SplatKind::Atomic), (1, SplatKind::Binned), (2, SplatKind::Atomic)] {
+        let pb = PbvrSettings {
+            subpixel_level: 3,
+            ensembles: 1,
+            layers,
+            seed: 6,
+            mode: Some(Mode::Physical),
+            ..Default::default()
+        };
+        let scene = scene(cam, tf.clone(), pb);
+        let (on, st_on) = Frame::new(CpuBackend::new(kind)).render(&mesh, &scene).unwrap();
+        let (off, st_off) = Frame::new(CpuBackend::new(kind).with_occlusion(false)).render(&mesh, &scene).unwrap();
+        let what = format!("K={layers} {kind:?}");
+        assert!(on.pixels == off.pixels, "{what}: culling changed the picture");
+        assert!(
+            st_on.candidates_culled > 4 * st_on.candidates,
+            "{what}: most of the opaque block is culled: {st_on:?}"
+        );
+        let all = |s: &pbvr_core::RenderStats| s.candidates + s.candidates_culled + s.candidates_off_screen;
+        assert_eq!(all(&st_on), all(&st_off), "{what}");
+    }
+}

@@ -305,6 +305,8 @@ impl Sampler<'_> {
         let later = (occlusion.is_some() && self.strata && buckets.len() > 2 && kind != PAPER).then(|| strata::Later {
             lists: (0..buckets.len() - 1).map(|_| std::sync::Mutex::new(Vec::new())).collect(),
         });
+        // Once every tile is covered: the farthest depth they are covered at (fixed from then on).
+        let mut covered: Option<f32> = None;
         for b in 0..buckets.len() - 1 {
             let range = offsets[buckets[b]]..offsets[buckets[b + 1]];
             let cull = occlusion.as_ref().map(|(t, buffer)| Cull { tiles: (b > 0).then_some(&**t), buffer: *buffer });
@@ -314,10 +316,20 @@ impl Sampler<'_> {
                 let waiting = std::mem::take(&mut *l.lists[b].lock().unwrap_or_else(|e| e.into_inner()));
                 st = st + self.sample_deferred(pass, &waiting, make, done);
             }
-            st = st + self.sample_range(pass, range, make, done);
-            if b + 2 < buckets.len() {
+            let rects = plan.rects.get(buckets[b]..buckets[b + 1]).filter(|_| plan.rects.len() == n);
+            if covered.zip(rects).is_some_and(|(far, rects)| behind(rects, far)) {
+                // Every entry would be culled one by one: skip them together.
+                st.culled += range.end - range.start;
+                if let Some(h) = self.hooks {
+                    h.advance(range.end - range.start);
+                }
+            } else {
+                st = st + self.sample_range(pass, range, make, done);
+            }
+            if b + 2 < buckets.len() && covered.is_none() {
                 if let Some((t, buffer)) = occlusion.as_mut() {
                     t.update(*buffer);
+                    covered = t.farthest();
                 }
             }
         }
@@ -498,6 +510,12 @@ fn near_limit(r: &ScreenRect) -> f32 {
     r.zmin - 1e-5 * r.zmax
 }
 
+/// Whether every tetrahedron of screen rectangles `rects` is hidden by tiles all covered at
+/// most `far` deep (as [`hidden`] finds each: a bounded rectangle, its particles all beyond).
+fn behind(rects: &[ScreenRect], far: f32) -> bool {
+    rects.iter().all(|r| far < near_limit(r) && [r.x0, r.y0, r.x1, r.y1].iter().all(|v| v.is_finite()))
+}
+
 /// Whether a tetrahedron with screen rectangle `r` is hidden by covered `tiles`.
 #[inline]
 fn hidden(tiles: &Tiles, r: &ScreenRect) -> bool {
@@ -642,5 +660,41 @@ mod tests {
         // |linear| ≤ 6 on the block: f32 rounding only.
         assert!(worst.0 < 1e-5 * 6.0, "interpolation error {}", worst.0);
         assert!(worst.1 < 2e-3, "projection differs from glam by {} subpixels", worst.1);
+    }
+
+    /// Skipping a bucket once every tile is covered is the per-entry tile test taken together:
+    /// over random rectangles and depths, `behind` holds only where `hidden` holds for each, and
+    /// it does hold for rectangles wholly behind the farthest tile.
+    #[test]
+    fn a_bucket_behind_covered_tiles_is_hidden_entry_by_entry() {
+        let (w, h) = (100u32, 70u32);
+        let buf = crate::splat::SplatBuffer::new(w, h).unwrap();
+        let depth = |i: u32| 1.0 + ((i * 7919) % 1000) as f32 / 1000.0;
+        let all: Vec<Splat> = (0..w * h).map(|i| Splat { index: i, key: pack(depth(i), 0.0) }).collect();
+        buf.splat(&all);
+        let mut tiles = Tiles::new(w, h);
+        tiles.update(&buf);
+        let far = tiles.farthest().expect("every tile covered");
+        let (mut both, mut neither) = (0, 0);
+        for k in 0..4000u32 {
+            let u = |m: u32| pbvr_kernels::hash::unit(pbvr_kernels::hash::particle_words(3, k, m, 0)[0]);
+            let (x0, y0) = (u(0) * 120.0 - 10.0, u(1) * 90.0 - 10.0);
+            let zmin = 1.9 + u(2) * 0.2;
+            let mut r = ScreenRect { x0, y0, x1: x0 + u(3) * 30.0, y1: y0 + u(4) * 30.0, zmin, zmax: zmin + u(5) };
+            if k % 10 == 0 {
+                r.x1 = f32::NAN; // unbounded: never hidden
+            }
+            let one = behind(&[r], far);
+            assert!(!one || hidden(&tiles, &r), "{r:?} behind {far} but not hidden");
+            if one {
+                both += 1;
+            } else {
+                neither += 1;
+            }
+            // A set is behind exactly when each member is.
+            let pair = [r, ScreenRect { zmin: 5.0, zmax: 6.0, ..r }];
+            assert_eq!(behind(&pair, far), one && behind(&pair[1..], far));
+        }
+        assert!(both > 500 && neither > 500, "both cases occur: {both} {neither}");
     }
 }

@@ -84,6 +84,12 @@ impl Tiles {
         self.far.iter().filter(|f| f.is_finite()).count()
     }
 
+    /// The farthest recorded depth once every tile is covered, `None` while any is not: a
+    /// tetrahedron whose particles are all farther is hidden wherever it lands.
+    pub fn farthest(&self) -> Option<f32> {
+        self.far.iter().try_fold(0.0f32, |m, &f| f.is_finite().then(|| m.max(f)))
+    }
+
     /// Reads the coverage of the tiles not yet covered from `buffer` (no splat may run meanwhile).
     /// Covered tiles keep their depth: it only grows stale towards the far side, which is safe.
     pub fn update(&mut self, buffer: &(impl Coverage + ?Sized)) {
@@ -170,5 +176,20 @@ mod tests {
         assert_eq!(tiles.covered(), 1);
         assert!(tiles.occludes(1.0, 1.0, 2.0, 2.0, 3.01, 0.0));
         assert!(!tiles.occludes(1.0, 1.0, 2.0, 2.0, 2.99, 0.0), "subpixel (15, 15) holds 2 and 3");
+    }
+
+    #[test]
+    fn the_farthest_depth_is_known_once_every_tile_is_covered() {
+        let (w, h) = (40, 20);
+        let buf = SplatBuffer::new(w, h).unwrap();
+        let mut tiles = Tiles::new(w, h);
+        let depth = |i: u32| 1.0 + ((i * 37) % 101) as f32 / 100.0;
+        let all: Vec<Splat> = (0..w * h - 1).map(|i| Splat { index: i, key: pack(depth(i), 0.0) }).collect();
+        buf.splat(&all);
+        tiles.update(&buf);
+        assert_eq!((tiles.covered(), tiles.farthest()), (5, None), "the last tile lacks a subpixel");
+        buf.splat(&[Splat { index: w * h - 1, key: pack(depth(w * h - 1), 0.0) }]);
+        tiles.update(&buf);
+        assert_eq!(tiles.farthest(), Some((0..w * h).map(depth).fold(0.0, f32::max)));
     }
 }
