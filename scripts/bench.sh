@@ -102,8 +102,8 @@ for key, name, settings, paper in rows:
     w(f"| {name} | {settings} | {v['settings']['cells']} | {p['candidates']:.0f} | {p['drawn']:.0f} | {st(s['prepare'])} | "
       f"{st(s['count_prefix'])} | {st(s['generate_splat'])} | {st(s['resolve'])} | {st(v['frame_ms'])} | "
       f"{fps(v['frame_ms']['median'])} | {M(v['candidates_per_s'])} | {v['peak_rss_bytes'] / 1e6:.0f} | {paper} |")
-w("\nThe paper's \"hundreds of frames a second on a real GPU\" is for the GPU backend to prove (not built yet: "
-  "`pbvr bench --backend gpu` refuses).\n")
+w("\nThe paper's \"hundreds of frames a second on a real GPU\" is for the GPU backend to prove: "
+  "`pbvr bench --backend gpu` (below, \"GPU backend\", lavapipe here; `scripts/gpu_check.sh` on a real GPU).\n")
 
 w("### Roofline: what fraction of the attainable rate the pipeline reaches\n")
 w("Splat-only: the frame's own accepted on-screen particles (precomputed once outside the timing, at most 2^20 of "
@@ -151,7 +151,9 @@ scaling("Particles (rfa, paper mode, l = 5, 1200×800)",
         [(f"p_max {p / 1e6:.0f} M", f"particles_{p}") for p in [1000000, 3000000, 10000000, 30000000, 100000000]],
         "p_max", "p_max is the candidate count: Eq. 1 spreads it over the volume empty-space skipping keeps.")
 scaling("Subpixel level (rfa, paper mode, p_max 12 M, 1200×800)",
-        [(f"l = {l}", f"level_{l}") for l in range(1, 6)], "level")
+        [(f"l = {l}", f"level_{l}") for l in range(1, 6)], "level",
+        "candidates/frame counts the candidates generated: at l = 1 (12.5 per subpixel, a dense plan) "
+        "occlusion culling skips part of the 12 M, the picture unchanged (docs/rendering.md).")
 scaling("Image size (rfa, paper mode, p_max 12 M, l = 5)",
         [(s, f"size_{s}") for s in ["600x400", "1200x800", "1800x1200", "2400x1600"]], "size")
 cells = [55000, 200000, 1000000, 5000000]
