@@ -79,7 +79,9 @@ pub struct RenderStats {
     pub visible_volume_fraction: f64,
     /// Candidates generated, all ensembles.
     pub candidates: u64,
-    /// Candidates not generated because occlusion culling found their cell hidden, all ensembles.
+    /// Candidates skipped by occlusion culling, all ensembles: of cells, pieces, tree nodes and
+    /// buckets found hidden (never generated), and those the early depth test dropped once
+    /// projected (never weighed).
     pub candidates_culled: u64,
     /// Candidates not generated because their part of a deep entry lay off screen (the
     /// sampler's lazy frustum clipping, see `sample::strata`), all ensembles.
