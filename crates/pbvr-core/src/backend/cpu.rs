@@ -84,7 +84,7 @@ impl Sink for PooledBinner<'_> {
 
     #[inline(always)]
     fn hides(&self, index: u32, depth: f32) -> bool {
-        self.buffer.holds_before(index, crate::splat::pack(depth, 0.0))
+        self.buffer.hides(index, depth)
     }
 }
 

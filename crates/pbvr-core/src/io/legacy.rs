@@ -414,7 +414,7 @@ struct FlatQuads<'p> {
 }
 
 impl num::Visit for FlatQuads<'_> {
-    type Out = (Conn, Option<Measured>, u64);
+    type Out = Option<(Conn, Option<Measured>, u64)>;
     fn run<T: num::Num, const BE: bool>(self, b: &[u8]) -> Self::Out {
         let s = T::SIZE;
         let quad = |r: &[u8]| {
@@ -425,7 +425,7 @@ impl num::Visit for FlatQuads<'_> {
                 T::get::<BE>(&r[3 * s..]).i64(),
             ])
         };
-        quads(b, 4 * s, quad, self.pts).expect("every record of a flat connectivity is four indices")
+        quads(b, 4 * s, quad, self.pts)
     }
 }
 
@@ -622,7 +622,9 @@ pub fn read(file: &str, bytes: &[u8]) -> Result<(Checked, String)> {
                     let pts = points.as_ref().map(|(p, b)| (p.as_slice(), degeneracy_bound(b)));
                     let (conn, measured, max) = match c.vals("CONNECTIVITY", size, ty, true)? {
                         Vals::Bin(b, ty) if matches!(ends, Ends::Stride(4)) && size == 4 * nc => {
-                            num::visit(b, ty, true, FlatQuads { pts })
+                            num::visit(b, ty, true, FlatQuads { pts }).ok_or_else(|| {
+                                c.err("CONNECTIVITY", format!("{size} values are not {nc} records of four indices"))
+                            })?
                         }
                         Vals::Bin(b, ty) => {
                             let mut conn = Conn::zeroed(size);

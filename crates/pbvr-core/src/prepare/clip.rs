@@ -121,14 +121,13 @@ pub enum Decision {
     Whole,
 }
 
-/// The [`Decision`] for a cell with these world vertices (the caller checks its expected count
-/// first: cells of few candidates are sampled whole).
-pub fn decide(view: &View, points: &[[f64; 3]; 4], e: f64) -> Decision {
-    let h = homogeneous(view, points);
-    match classify(view, &h) {
+/// The [`Decision`] for a cell with these homogeneous vertices ([`homogeneous`]; the caller
+/// checks its expected count first: cells of few candidates are sampled whole).
+pub fn decide(view: &View, h: &[DVec4; 4], e: f64) -> Decision {
+    match classify(view, h) {
         Side::Outside => Decision::Drop,
-        Side::Straddles if !lazy_sides(view, &h, e) => Decision::Split,
-        Side::Straddles | Side::Inside if depth_ratio(&h) > DEPTH_RATIO => Decision::Split,
+        Side::Straddles if !lazy_sides(view, h, e) => Decision::Split,
+        Side::Straddles | Side::Inside if depth_ratio(h) > DEPTH_RATIO => Decision::Split,
         Side::Straddles | Side::Inside => Decision::Whole,
     }
 }

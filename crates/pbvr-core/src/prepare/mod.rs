@@ -83,10 +83,10 @@ impl ScreenRect {
         ((self.x1 - self.x0) * (self.y1 - self.y0)).max(1.0)
     }
 
-    /// The plan's entry: from world vertices, projected in f64 and rounded to f32 as the sampler
-    /// rounds them; all NaN when unbounded.
-    fn of_points(view: &View, points: &[[f64; 3]; 4]) -> ScreenRect {
-        let h = clip::homogeneous(view, points).map(|v| v.as_vec4().to_array());
+    /// The plan's entry: from the f64 homogeneous subpixel vertices, rounded to f32 as the
+    /// sampler rounds them; all NaN when unbounded.
+    fn of_homogeneous(view: &View, h: &[DVec4; 4]) -> ScreenRect {
+        let h = h.map(|v| v.as_vec4().to_array());
         ScreenRect::of(&h, view.z_near as f32).unwrap_or(ScreenRect {
             x0: f32::NAN,
             y0: f32::NAN,
@@ -404,15 +404,23 @@ pub struct PlanCache {
     v_grid: f64,
 }
 
-/// (X, Y, z) of a cell's 4 vertices, its smallest z, and whether it crosses the near plane.
-type Projected = ([(f64, f64, f64); 4], f64, bool);
+/// A cell's 4 world vertices, their homogeneous subpixel coordinates and (X, Y, z), its smallest
+/// z, and whether it crosses the near plane.
+struct Projected {
+    points: [[f64; 3]; 4],
+    h: [DVec4; 4],
+    proj: [(f64, f64, f64); 4],
+    zmin: f64,
+    clipped: bool,
+}
 
-/// Subpixel projections of a cell's vertices, its smallest view depth, and whether it crosses
-/// the near plane; `None` when it lies off-screen or entirely before the near plane.
+/// A cell projected once ([`Projected`]); `None` when it lies off-screen or entirely before the
+/// near plane.
 #[inline]
 fn project_cell(mesh: &Mesh, view: &View, c: usize) -> Option<Projected> {
-    let pts = mesh.tets[c].map(|i| mesh.point(i));
-    let proj = pts.map(|p| view.project(DVec3::from(p)));
+    let points = mesh.tets[c].map(|i| mesh.point(i));
+    let h = clip::homogeneous(view, &points);
+    let proj = h.map(|h| (h.x / h.w, h.y / h.w, h.z));
     let zmin = proj.iter().map(|q| q.2).fold(f64::INFINITY, f64::min);
     let zmax = proj.iter().map(|q| q.2).fold(f64::NEG_INFINITY, f64::max);
     if zmax < view.z_near {
@@ -429,7 +437,7 @@ fn project_cell(mesh: &Mesh, view: &View, c: usize) -> Option<Projected> {
             return None;
         }
     }
-    Some((proj, zmin, clipped))
+    Some(Projected { points, h, proj, zmin, clipped })
 }
 
 /// The scalar interval of a cell, `None` if it touches a non-finite value.
@@ -873,7 +881,8 @@ impl PlanCache {
                 let mut out = Entries::default();
                 for (j, &c) in chunk.iter().enumerate() {
                     let i = k * CHUNK + j;
-                    let Some((proj, zmin, clipped)) = project_cell(mesh, view, c as usize) else {
+                    let Some(Projected { points, h, proj, zmin, clipped }) = project_cell(mesh, view, c as usize)
+                    else {
                         out.stats.cells_culled += 1;
                         continue;
                     };
@@ -886,13 +895,9 @@ impl PlanCache {
                         out.stats.cells_skipped += 1;
                         continue;
                     }
-                    let points = mesh.tets[c as usize].map(|v| mesh.point(v));
                     let physical = matches!(self.base, Base::Physical { .. });
-                    let decision = if physical && e > clip::MIN_SPLIT {
-                        clip::decide(view, &points, e)
-                    } else {
-                        clip::Decision::Whole
-                    };
+                    let decision =
+                        if physical && e > clip::MIN_SPLIT { clip::decide(view, &h, e) } else { clip::Decision::Whole };
                     if decision == clip::Decision::Drop {
                         out.stats.cells_culled += 1;
                         continue;
@@ -923,7 +928,7 @@ impl PlanCache {
                                     e,
                                     a,
                                     Some(z.max(view.z_near)),
-                                    Some(ScreenRect::of_points(view, &p.points)),
+                                    Some(ScreenRect::of_homogeneous(view, &clip::homogeneous(view, &p.points))),
                                 );
                             });
                             if let Some(e) = failed {
@@ -939,7 +944,7 @@ impl PlanCache {
                         return Err(too_many(c, e));
                     }
                     out.stats.volume_visible += volume;
-                    out.push(c, None, e, a, Some(zmin.max(view.z_near)), Some(ScreenRect::of_points(view, &points)));
+                    out.push(c, None, e, a, Some(zmin.max(view.z_near)), Some(ScreenRect::of_homogeneous(view, &h)));
                 }
                 Ok(out)
             })

@@ -53,7 +53,7 @@ impl<T: SplatTarget> Sink for BatchSink<'_, T> {
 
     #[inline(always)]
     fn hides(&self, index: u32, depth: f32) -> bool {
-        self.buffer.holds_before(index, pack(depth, 0.0))
+        self.buffer.hides(index, depth)
     }
 }
 
@@ -316,8 +316,8 @@ impl Sampler<'_> {
                 let waiting = std::mem::take(&mut *l.lists[b].lock().unwrap_or_else(|e| e.into_inner()));
                 st = st + self.sample_deferred(pass, &waiting, make, done);
             }
-            let rects = plan.rects.get(buckets[b]..buckets[b + 1]).filter(|_| plan.rects.len() == n);
-            if covered.zip(rects).is_some_and(|(far, rects)| behind(rects, far)) {
+            if covered.is_some_and(|far| plan.rects.len() == n && behind(&plan.rects[buckets[b]..buckets[b + 1]], far))
+            {
                 // Every entry would be culled one by one: skip them together.
                 st.culled += range.end - range.start;
                 if let Some(h) = self.hooks {
@@ -420,8 +420,7 @@ impl Sampler<'_> {
             return SampleStats::default();
         }
         let z_near = self.view.z_near as f32;
-        // The early depth test pays where much is hidden: with culling, in dense plans.
-        let early = cull.is_some() && pass.dense;
+        let early = pass.early();
         let mut i = offsets.partition_point(|&o| o <= start) - 1;
         let mut sink = make();
         let mut st = SampleStats::default();
@@ -488,6 +487,14 @@ struct Pass<'p> {
     dense: bool,
 }
 
+impl Pass<'_> {
+    /// Whether candidates take the early depth test: it pays where much is hidden, with culling
+    /// in dense plans.
+    fn early(&self) -> bool {
+        self.cull.is_some() && self.dense
+    }
+}
+
 /// The bucket being drawn and where deferred parts of deep entries go.
 #[derive(Clone, Copy)]
 struct Bucket<'a> {
@@ -520,7 +527,7 @@ fn behind(rects: &[ScreenRect], far: f32) -> bool {
 #[inline]
 fn hidden(tiles: &Tiles, r: &ScreenRect) -> bool {
     // NaN (unbounded) rectangles are never occluded.
-    tiles.occludes(r.x0, r.y0, r.x1, r.y1, r.zmin, 1e-5 * r.zmax)
+    tiles.occludes(r.x0, r.y0, r.x1, r.y1, near_limit(r))
 }
 
 #[cfg(test)]

@@ -186,6 +186,8 @@ struct Entry<'a> {
     cull: Option<Cull<'a>>,
     /// Whether the plan is [`dense`].
     dense: bool,
+    /// Whether leaves take the early depth test (the pass's rule).
+    early: bool,
 }
 
 impl Sampler<'_> {
@@ -228,6 +230,7 @@ impl Sampler<'_> {
             ensemble,
             cull,
             dense: pass.dense,
+            early: pass.early(),
         };
         let limit = later.map_or(f32::INFINITY, |(_, b)| plan.bucket_depths[b]);
         FRONTIER.with_borrow_mut(|heap| {
@@ -279,7 +282,7 @@ impl Sampler<'_> {
         if !split {
             let scalar = scalars_at(&node.weights, entry.cell_scalar);
             let (g, _) = self.consts_of(entry.word, &node.h, scalar, entry.k);
-            self.run_cell::<KIND, S>(node.stream, &g, 0..n, entry.cull.is_some() && entry.dense, sink, st);
+            self.run_cell::<KIND, S>(node.stream, &g, 0..n, entry.early, sink, st);
             return;
         }
         let (i, j) = longest_edge(&node.points);

@@ -21,6 +21,13 @@ pub trait SplatTarget: Sync {
     /// Whether subpixel `index` holds all its slots (one, or K layers) with keys below `limit`:
     /// then no particle of key `limit` or more can enter (keys only fall), now or later.
     fn holds_before(&self, index: u32, limit: u64) -> bool;
+
+    /// Whether no particle at `depth` can enter subpixel `index` any more: [`Self::holds_before`]
+    /// the smallest key at that depth (what the early depth test asks).
+    #[inline(always)]
+    fn hides(&self, index: u32, depth: f32) -> bool {
+        self.holds_before(index, super::pack(depth, 0.0))
+    }
 }
 
 impl SplatTarget for SplatBuffer {

@@ -107,18 +107,17 @@ impl Tiles {
     }
 
     /// Whether a tetrahedron whose projection lies in the subpixel rectangle
-    /// [`x0`, `x1`] × [`y0`, `y1`] and whose particles are no nearer than `zmin` is hidden:
-    /// every tile the rectangle (widened by a subpixel for the f32 projection) touches is
-    /// covered at a depth below `zmin` (less `margin`, for the f32 interpolation of depths).
+    /// [`x0`, `x1`] × [`y0`, `y1`] and whose particles are no nearer than `limit` (its nearest
+    /// depth less the f32 interpolation's margin) is hidden: every tile the rectangle (widened
+    /// by a subpixel for the f32 projection) touches is covered at a depth below `limit`.
     #[inline]
-    pub fn occludes(&self, x0: f32, y0: f32, x1: f32, y1: f32, zmin: f32, margin: f32) -> bool {
+    pub fn occludes(&self, x0: f32, y0: f32, x1: f32, y1: f32, limit: f32) -> bool {
         if !(x0.is_finite() && y0.is_finite() && x1.is_finite() && y1.is_finite()) {
             return false;
         }
         let clamp = |v: f32, n: u32| (v.max(0.0) as u32).min(n - 1) / TILE;
         let (tx0, tx1) = (clamp(x0 - 1.0, self.width), clamp(x1 + 1.0, self.width));
         let (ty0, ty1) = (clamp(y0 - 1.0, self.height), clamp(y1 + 1.0, self.height));
-        let limit = zmin - margin;
         for ty in ty0..=ty1 {
             let row = &self.far[(ty * self.cols) as usize..((ty + 1) * self.cols) as usize];
             for &far in &row[tx0 as usize..=tx1 as usize] {
@@ -155,13 +154,13 @@ mod tests {
         buf.splat(&batch);
         tiles.update(&buf);
         assert_eq!(tiles.covered(), 0);
-        assert!(!tiles.occludes(2.0, 2.0, 5.0, 5.0, 10.0, 0.0));
+        assert!(!tiles.occludes(2.0, 2.0, 5.0, 5.0, 10.0));
         buf.splat(&[Splat { index: 15 * w + 15, key: pack(3.0, 0.0) }]);
         tiles.update(&buf);
         assert_eq!(tiles.covered(), 1);
-        assert!(tiles.occludes(2.0, 2.0, 5.0, 5.0, 3.5, 0.0));
-        assert!(!tiles.occludes(2.0, 2.0, 5.0, 5.0, 3.0, 0.0), "not behind the farthest subpixel");
-        assert!(!tiles.occludes(2.0, 2.0, 15.5, 5.0, 3.5, 0.0), "the widened rectangle reaches tile (1, 0)");
+        assert!(tiles.occludes(2.0, 2.0, 5.0, 5.0, 3.5));
+        assert!(!tiles.occludes(2.0, 2.0, 5.0, 5.0, 3.0), "not behind the farthest subpixel");
+        assert!(!tiles.occludes(2.0, 2.0, 15.5, 5.0, 3.5), "the widened rectangle reaches tile (1, 0)");
         // Two layers: covered once every subpixel of the tile holds two.
         let lay = LayerBuffer::new(w, h, 2).unwrap();
         let mut tiles = Tiles::new(w, h);
@@ -174,8 +173,8 @@ mod tests {
         lay.splat(&second);
         tiles.update(&lay);
         assert_eq!(tiles.covered(), 1);
-        assert!(tiles.occludes(1.0, 1.0, 2.0, 2.0, 3.01, 0.0));
-        assert!(!tiles.occludes(1.0, 1.0, 2.0, 2.0, 2.99, 0.0), "subpixel (15, 15) holds 2 and 3");
+        assert!(tiles.occludes(1.0, 1.0, 2.0, 2.0, 3.01));
+        assert!(!tiles.occludes(1.0, 1.0, 2.0, 2.0, 2.99), "subpixel (15, 15) holds 2 and 3");
     }
 
     #[test]
