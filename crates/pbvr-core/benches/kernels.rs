@@ -4,7 +4,7 @@
 //! a temp dir). Short measurement times so `cargo bench` takes a few minutes.
 
 use criterion::{black_box, criterion_group, criterion_main, Criterion, Throughput};
-use pbvr_core::backend::{Backend, CpuBackend, Lut};
+use pbvr_core::backend::{Backend, CpuBackend, Draw, Lut, Output};
 use pbvr_core::bench::{random_splats, splat_naive, splat_repeated, SplatBuffer, SplatKind, EMPTY};
 use pbvr_core::generate::Block;
 use pbvr_core::{Frame, Scene};
@@ -96,16 +96,17 @@ fn frame_stages(c: &mut Criterion) {
     let mut g = c.benchmark_group("frame_55k_cells_1200x800_l5");
     frame
         .inspect(&mesh, &scene, |p| {
-            g.throughput(Throughput::Elements(p.plan.cells.len() as u64));
-            g.bench_function("count_prefix", |b| b.iter(|| black_box(p.plan.offsets(p.seed, 0).len())));
-            let first = backend.draw(p, 0, 1.0, &mut pic.pixels).expect("draw");
+            let plan = p.host_plan().expect("the CPU frame's plan");
+            g.throughput(Throughput::Elements(plan.cells.len() as u64));
+            g.bench_function("count_prefix", |b| b.iter(|| black_box(plan.offsets(p.seed, 0).len())));
+            let first = backend.draw(p, &Draw::frame(1), Output::Host(&mut pic.pixels)).expect("draw");
             g.throughput(Throughput::Elements(first.sample.candidates));
             // The prefix sum is kept after the first draw: clear + generate + splat + resolve.
             g.bench_function("generate_splat_resolve", |b| {
-                b.iter(|| black_box(backend.draw(p, 0, 1.0, &mut pic.pixels)))
+                b.iter(|| black_box(backend.draw(p, &Draw::frame(1), Output::Host(&mut pic.pixels))))
             });
             g.throughput(Throughput::Elements((W * H) as u64));
-            g.bench_function("resolve", |b| b.iter(|| backend.resolve_last(p, 1.0, &mut pic.pixels)));
+            g.bench_function("resolve", |b| b.iter(|| backend.resolve_last(p, 1.0, Output::Host(&mut pic.pixels))));
         })
         .expect("frame");
     g.finish();

@@ -81,8 +81,10 @@ pub struct Roofline {
 
 /// Measures the roofline of `r`'s ensemble 0: splatting `count` precomputed particles of its own
 /// into `buffer` with `kind`, and generating its candidates without splatting.
-pub fn roofline(r: &Prepared, buffer: &SplatBuffer, kind: SplatKind, count: u64) -> Roofline {
-    let offsets = r.plan.offsets(r.seed, 0);
+/// Refused for a frame without a host plan (a backend that plans views on its device).
+pub fn roofline(r: &Prepared, buffer: &SplatBuffer, kind: SplatKind, count: u64) -> crate::Result<Roofline> {
+    let plan = r.host_plan()?;
+    let offsets = plan.offsets(r.seed, 0);
     let sampler = Sampler {
         mesh: r.mesh,
         scalars: r.scalars,
@@ -94,7 +96,7 @@ pub fn roofline(r: &Prepared, buffer: &SplatBuffer, kind: SplatKind, count: u64)
     };
     // The frame's particles, in generation order, generated once outside the timing.
     let kept = Mutex::new(Vec::with_capacity(ROOFLINE_CHUNK));
-    sampler.sample_into(&r.plan, &offsets, 0, &|| Recorder { out: &kept, scratch: Vec::new() }, &|rec: Recorder| {
+    sampler.sample_into(plan, &offsets, 0, &|| Recorder { out: &kept, scratch: Vec::new() }, &|rec: Recorder| {
         let mut out = rec.out.lock().unwrap_or_else(|e| e.into_inner());
         let room = ROOFLINE_CHUNK - out.len().min(ROOFLINE_CHUNK);
         out.extend_from_slice(&rec.scratch[..rec.scratch.len().min(room)]);
@@ -105,17 +107,17 @@ pub fn roofline(r: &Prepared, buffer: &SplatBuffer, kind: SplatKind, count: u64)
     let splat_s = t.elapsed().as_secs_f64();
     let sum = AtomicU64::new(0);
     let t = Instant::now();
-    let st = sampler.sample_into(&r.plan, &offsets, 0, &|| Checksum(0), &|c: Checksum| {
+    let st = sampler.sample_into(plan, &offsets, 0, &|| Checksum(0), &|c: Checksum| {
         sum.fetch_xor(c.0, Ordering::Relaxed);
     });
     let gen_s = t.elapsed().as_secs_f64();
-    Roofline {
+    Ok(Roofline {
         splat_only_per_s: splatted as f64 / splat_s.max(1e-9),
         generate_only_per_s: st.candidates as f64 / gen_s.max(1e-9),
         splat_only_particles: splatted,
         precomputed: kept.len() as u64,
         checksum: sum.load(Ordering::Relaxed),
-    }
+    })
 }
 
 /// Splats `count` particles from `set` (repeated, each repetition shifted by a different number

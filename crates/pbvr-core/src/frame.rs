@@ -8,10 +8,12 @@
 //!
 //! Per frame: the scene's density is scaled for K layers (3D superimposing,
 //! [`crate::superimpose`]), the plan cache and tables are rebuilt only when
-//! their inputs changed, the view is fitted to the mesh and planned, and the
-//! backend draws each ensemble into the running average.
+//! their inputs changed, the view is fitted to the mesh and planned (on the
+//! host, unless the backend plans views on its device), and the backend draws
+//! all ensembles into its running picture in one call, which ends in the
+//! caller's pixels or stays with the backend (a window shows it from there).
 
-use crate::backend::{Backend, CpuBackend};
+use crate::backend::{Backend, CpuBackend, Draw, Output};
 use crate::error::{Error, Result};
 use crate::mesh::{Field, Mesh};
 use crate::picture::Picture;
@@ -163,10 +165,8 @@ impl<B: Backend> Frame<B> {
         let (width, height) = (scene.camera.width, scene.camera.height);
         if out.width != width || out.height != height {
             *out = Picture::filled(width, height, [0.0; 3]);
-        } else {
-            out.pixels.fill([0.0; 3]);
         }
-        self.draw_ensembles(mesh, scene, control, None, out)
+        self.draw(mesh, scene, control, None, Output::Host(&mut out.pixels))
     }
 
     /// Progressive refinement: draws only ensemble `ensemble` of `scene` (its own random
@@ -189,60 +189,59 @@ impl<B: Backend> Frame<B> {
                 scene.camera.width, scene.camera.height, acc.width, acc.height
             )));
         }
-        self.draw_ensembles(mesh, scene, control, Some((ensemble, weight)), acc)
+        self.draw(mesh, scene, control, Some(Draw::add(ensemble, weight)), Output::Host(&mut acc.pixels))
     }
 
-    /// Draws ensembles `0..n` with weight `1/n` each (`only` = None), or the one ensemble given
-    /// with its weight, into `out` (already sized).
-    fn draw_ensembles(
+    /// Draws `draw` of `scene` (`None`: the whole frame, all of the scene's ensembles, from a
+    /// fresh picture) into the backend's running picture, which ends in `out`: the caller's
+    /// pixels (W × H), or left with the backend ([`Output::Resident`]: a window shows it from
+    /// the device; [`Backend::read_picture`] reads it).
+    pub fn draw(
         &mut self,
         mesh: &Mesh,
         scene: &Scene,
         control: Control<'_>,
-        only: Option<(u32, f32)>,
-        out: &mut Picture,
+        draw: Option<Draw>,
+        out: Output<'_>,
     ) -> Result<RenderStats> {
         let t0 = Instant::now();
         let a0 = control.allocations();
         let (width, height) = (scene.camera.width, scene.camera.height);
+        let whole = draw.is_none();
         self.last = None;
         let stats = self.with_frame(mesh, scene, control, |frame, backend, ensembles| {
+            let draw = draw.unwrap_or_else(|| Draw::frame(ensembles));
             let mut stages = StageTimes { prepare: ms(t0), ..Default::default() };
             let mut allocations = FrameAllocs { prepare: control.allocations() - a0, ..Default::default() };
-            let (mut candidates, mut accepted, mut drawn, mut culled, mut off_screen) = (0, 0, 0, 0, 0);
-            let (draws, weight) = match only {
-                Some((e, w)) => (e..e + 1, w),
-                None => (0..ensembles, 1.0 / ensembles as f32),
-            };
-            let drawn_count = draws.len() as u32;
-            for e in draws {
-                if control.cancelled() {
-                    return Err(Error::Cancelled);
-                }
-                let d = backend.draw(frame, e, weight, &mut out.pixels)?;
-                candidates += d.sample.candidates;
-                accepted += d.sample.accepted;
-                drawn += d.sample.drawn;
-                culled += d.sample.culled;
-                off_screen += d.sample.off_screen;
-                stages.count_prefix += d.count_ms;
-                stages.generate_splat += d.generate_splat_ms;
-                stages.resolve += d.resolve_ms;
-                allocations.count += d.allocs.count;
-                allocations.generate_splat += d.allocs.generate_splat;
-                allocations.resolve += d.allocs.resolve;
-            }
+            let d = backend.draw(frame, &draw, out)?;
+            stages.count_prefix = d.count_ms;
+            stages.generate_splat = d.generate_splat_ms;
+            stages.resolve = d.resolve_ms;
+            allocations.count = d.allocs.count;
+            allocations.generate_splat = d.allocs.generate_splat;
+            allocations.resolve = d.allocs.resolve;
             stages.sample_splat = stages.count_prefix + stages.generate_splat;
             let frame_ms = ms(t0);
-            let ps = &frame.plan.stats;
+            // The plan's counts: the device's when it planned the view, else the host's.
+            let (ps, expected_total) = match (&d.plan, &frame.plan) {
+                (Some(p), _) => (p.stats, p.expected_total),
+                (None, Some(plan)) => (plan.stats, plan.expected_total),
+                (None, None) => (Default::default(), 0.0),
+            };
+            let ps = &ps;
             let mode = frame.mode();
+            let mut device = d.device;
+            if !backend.plans_views() {
+                // A host-planning backend's host time includes the frame loop's own preparation.
+                device.host_ms += stages.prepare;
+            }
             Ok(RenderStats {
                 backend: backend.capabilities().name,
                 mode,
                 width,
                 height,
                 subpixel_level: frame.view.level,
-                ensembles: drawn_count,
+                ensembles: draw.ensembles.len() as u32,
                 layers: frame.layers,
                 seed: frame.seed,
                 particles: if mode == Mode::Paper { scene.pbvr.particles } else { None },
@@ -251,7 +250,7 @@ impl<B: Backend> Frame<B> {
                 cells_skipped: ps.cells_skipped,
                 cells_culled: ps.cells_culled,
                 cells_near_clipped: ps.cells_near_clipped,
-                candidates_expected: frame.plan.expected_total,
+                candidates_expected: expected_total,
                 cells_split: ps.cells_split,
                 pieces: ps.pieces,
                 candidates_clipped: ps.candidates_clipped,
@@ -260,21 +259,23 @@ impl<B: Backend> Frame<B> {
                 } else {
                     1.0
                 },
-                candidates,
-                candidates_culled: culled,
-                candidates_off_screen: off_screen,
-                accepted,
-                drawn,
+                candidates: d.sample.candidates,
+                candidates_culled: d.sample.culled,
+                candidates_off_screen: d.sample.off_screen,
+                accepted: d.sample.accepted,
+                drawn: d.sample.drawn,
                 stages_ms: stages,
                 frame_ms,
-                candidates_per_s: candidates as f64 / (frame_ms * 1e-3).max(1e-9),
+                candidates_per_s: d.sample.candidates as f64 / (frame_ms * 1e-3).max(1e-9),
                 threads: rayon::current_num_threads(),
                 allocations,
+                device,
+                counts_late: d.late,
             })
         })?;
         // A recolour re-resolves the backend's last particles: only a whole one-ensemble
         // render leaves them as ensemble 0 of this scene.
-        if only.is_none() {
+        if whole {
             self.last = Some(scene.clone());
         }
         Ok(stats)
@@ -285,6 +286,16 @@ impl<B: Backend> Frame<B> {
     /// frame had one ensemble and `scene` differs from it only in those (its opacity, camera,
     /// field and knobs must be the same: otherwise render anew).
     pub fn recolor_into(&mut self, mesh: &Mesh, scene: &Scene, out: &mut Picture) -> Result<f64> {
+        let (width, height) = (scene.camera.width, scene.camera.height);
+        if out.width != width || out.height != height {
+            *out = Picture::filled(width, height, [0.0; 3]);
+        }
+        self.recolor(mesh, scene, Output::Host(&mut out.pixels))
+    }
+
+    /// [`Frame::recolor_into`] with the running picture left where `out` says (the caller's
+    /// pixels, or resident with the backend).
+    pub fn recolor(&mut self, mesh: &Mesh, scene: &Scene, out: Output<'_>) -> Result<f64> {
         let same = self.last.as_ref().is_some_and(|last| {
             let mut a = last.clone();
             let mut b = scene.clone();
@@ -302,15 +313,7 @@ impl<B: Backend> Frame<B> {
                     .into(),
             ));
         }
-        let (width, height) = (scene.camera.width, scene.camera.height);
-        if out.width != width || out.height != height {
-            *out = Picture::filled(width, height, [0.0; 3]);
-        } else {
-            out.pixels.fill([0.0; 3]);
-        }
-        self.with_frame(mesh, scene, Control::default(), |frame, backend, _| {
-            backend.resolve_last(frame, 1.0, &mut out.pixels)
-        })
+        self.with_frame(mesh, scene, Control::default(), |frame, backend, _| backend.resolve_last(frame, 1.0, out))
     }
 
     /// Prepares the frame of `scene` and calls `f` with it, the backend and the ensemble count.
@@ -382,12 +385,21 @@ impl<B: Backend> Frame<B> {
         let mut camera = s.camera;
         camera.fit_clipping(&mesh.bounds);
         let view = View::new(&camera, p.subpixel_level);
-        let plan = match (cache.paper_plan(), self.reuse_paper_plan) {
-            (Some(plan), true) => Cow::Borrowed(plan),
-            _ => Cow::Owned(cache.plan(mesh, &view)?),
+        // The view's plan on the host, unless the backend plans views itself.
+        let plan = match (self.backend.plans_views(), cache.paper_plan(), self.reuse_paper_plan) {
+            (true, _, _) => None,
+            (false, Some(plan), true) => Some(Cow::Borrowed(plan)),
+            (false, _, _) => Some(Cow::Owned(cache.plan(mesh, &view)?)),
         };
         let ensembles = p.ensembles.max(1);
-        let total = plan.expected_total * ensembles as f64;
+        // Candidates of the frame: the host plan's, or paper mode's view-independent count
+        // (a device that plans physical views checks its own).
+        let per_ensemble = match (&plan, cache.paper_plan()) {
+            (Some(plan), _) => plan.expected_total,
+            (None, Some(paper)) => paper.expected_total,
+            (None, None) => 0.0,
+        };
+        let total = per_ensemble * ensembles as f64;
         if !(total <= MAX_CANDIDATES) {
             return Err(Error::Refused(format!(
                 "this frame needs {total:.3e} candidates ({ensembles} ensembles), more than the cap of {MAX_CANDIDATES:e}"
@@ -398,6 +410,7 @@ impl<B: Backend> Frame<B> {
             mesh,
             view,
             plan,
+            cache,
             scalars,
             weight: &tables.weight,
             colors: &tables.colors,

@@ -98,6 +98,12 @@ pub struct RenderStats {
     pub candidates_per_s: f64,
     /// Threads used.
     pub threads: usize,
+    /// Host and bus work of the frame: submissions, waits, bytes up and down, host time
+    /// (zeros but `host_ms` on the CPU).
+    pub device: crate::backend::DeviceCounters,
+    /// The counts (candidates, accepted, drawn, the plan's) are those of an earlier frame: a
+    /// device leaving the picture resident reads them back one frame late.
+    pub counts_late: bool,
     /// Allocations per stage (0 without a probe; not in the JSON).
     #[serde(skip)]
     pub allocations: FrameAllocs,

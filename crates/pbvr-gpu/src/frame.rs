@@ -189,7 +189,7 @@ impl GpuBackend {
         }
         // Per-cell arrays are 16 bytes a cell; offsets 4 bytes.
         let max_cells = ((limit / 16) as usize / CELL_ALIGN * CELL_ALIGN).max(CELL_ALIGN);
-        let plan = &r.plan;
+        let plan = r.host_plan()?;
         let mut groups = Vec::new();
         let (mut start, mut cands) = (0usize, 0u64);
         for (i, &e) in plan.expected.iter().enumerate() {
@@ -213,7 +213,7 @@ impl GpuBackend {
     fn upload(&mut self, r: &Prepared<'_>) -> Result<()> {
         let d = &self.gpu.device;
         let q = &self.gpu.queue;
-        let plan = &r.plan;
+        let plan = r.host_plan()?;
         let mesh = r.mesh;
         let scalars_ptr = match r.scalars {
             Scalars::Point(v) => v.as_ptr() as usize,
@@ -302,14 +302,14 @@ impl GpuBackend {
                 advice: "use --backend cpu for layers",
             });
         }
-        if !r.plan.pieces.is_empty() {
+        if !r.host_plan()?.pieces.is_empty() {
             // Cells the planner split against the frustum (views from inside the mesh) are
             // sampled piece by piece with their own bounds and hash streams on the CPU; drawing
             // them whole here would be a different (wrong) picture, so refuse.
             return Err(GpuError::Unsupported {
                 what: format!(
                     "cells split against the view frustum ({} pieces: a view from inside the mesh)",
-                    r.plan.pieces.len()
+                    r.host_plan()?.pieces.len()
                 ),
                 advice: "use --backend cpu for this view",
             });
@@ -462,7 +462,7 @@ impl GpuBackend {
                 slice("acc", 0, pw as u64 * ph as u64 * 12),
             ));
         }
-        let density = match (r.plan.mode, v.perspective) {
+        let density = match (r.mode(), v.perspective) {
             (Mode::Paper, _) => 0,
             (Mode::Physical, None) => 1,
             (Mode::Physical, Some(_)) => 2,

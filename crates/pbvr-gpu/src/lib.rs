@@ -27,7 +27,7 @@ pub use frame::{GpuBackend, GpuStats};
 /// The wgpu this crate is built on (a caller sharing the device, like the viewer, names its types).
 pub use wgpu;
 
-use pbvr_core::backend::{Backend, Capabilities, DrawStats, KeyPacking, Prepared};
+use pbvr_core::backend::{Backend, Capabilities, Draw, DrawStats, KeyPacking, Output, Prepared};
 use pbvr_core::{Frame, Mesh, Picture, RenderStats, Scene};
 
 fn to_core(e: GpuError) -> pbvr_core::Error {
@@ -62,14 +62,14 @@ impl Backend for GpuBackend {
     /// Stages: count = upload + GPU count and prefix sum, generate_splat = GPU splat, resolve =
     /// GPU resolve + read-back (GPU times from timestamps; without them the host's wall time
     /// of the passes goes to generate_splat).
-    fn draw(
-        &mut self,
-        frame: &Prepared<'_>,
-        ensemble: u32,
-        weight: f32,
-        acc: &mut [[f32; 3]],
-    ) -> pbvr_core::Result<DrawStats> {
-        let st = self.draw_range(frame, ensemble..ensemble + 1, weight, acc).map_err(to_core)?;
+    fn draw(&mut self, frame: &Prepared<'_>, draw: &Draw, out: Output<'_>) -> pbvr_core::Result<DrawStats> {
+        let Output::Host(acc) = out else {
+            return Err(pbvr_core::Error::Refused("resident pictures are not implemented yet".into()));
+        };
+        if !draw.accumulate {
+            acc.fill([0.0; 3]);
+        }
+        let st = self.draw_range(frame, draw.ensembles.clone(), draw.weight, acc).map_err(to_core)?;
         frame.advance(st.sample.candidates);
         let (count, splat, resolve) = match st.gpu_ms {
             Some(t) => (t.count + t.scan, t.splat, t.resolve),
@@ -81,12 +81,24 @@ impl Backend for GpuBackend {
             count_ms: st.upload_ms + count,
             generate_splat_ms: splat,
             resolve_ms: resolve + st.readback_ms,
-            allocs: Default::default(),
+            ..Default::default()
         })
     }
 
-    fn resolve_last(&mut self, frame: &Prepared<'_>, weight: f32, acc: &mut [[f32; 3]]) -> pbvr_core::Result<f64> {
+    fn resolve_last(&mut self, frame: &Prepared<'_>, weight: f32, out: Output<'_>) -> pbvr_core::Result<f64> {
+        let Output::Host(acc) = out else {
+            return Err(pbvr_core::Error::Refused("resident pictures are not implemented yet".into()));
+        };
+        acc.fill([0.0; 3]);
         self.resolve_again(frame, weight, acc).map_err(to_core)
+    }
+
+    fn read_picture(&mut self, _scale: f32, _out: &mut [[f32; 3]]) -> pbvr_core::Result<()> {
+        Err(pbvr_core::Error::Refused("resident pictures are not implemented yet".into()))
+    }
+
+    fn as_any_mut(&mut self) -> &mut dyn std::any::Any {
+        self
     }
 }
 

@@ -11,7 +11,7 @@ use mpi::collective::SystemOperation;
 use mpi::point_to_point as p2p;
 use mpi::topology::SimpleCommunicator;
 use mpi::traits::*;
-use pbvr_core::backend::{Backend, Capabilities, CpuBackend, DrawStats, Prepared};
+use pbvr_core::backend::{Backend, Capabilities, CpuBackend, Draw, DrawStats, Output, Prepared};
 use pbvr_core::{Aabb, Mesh};
 use pbvr_kernels::key::EMPTY64 as EMPTY;
 use serde::Serialize;
@@ -229,43 +229,72 @@ impl Backend for MpiBackend {
         c
     }
 
-    fn draw(
-        &mut self,
-        frame: &Prepared<'_>,
-        ensemble: u32,
-        weight: f32,
-        acc: &mut [[f32; 3]],
-    ) -> pbvr_core::Result<DrawStats> {
-        let t = Instant::now();
-        let mut st = self.cpu.splat_only(frame, ensemble)?;
-        self.stats.splat_ms += t.elapsed().as_secs_f64() * 1e3;
-        let t = Instant::now();
-        let (w, h) = (frame.view.width as usize, frame.view.height as usize);
-        let Some((keys, k)) = self.cpu.keys_mut() else {
-            return Err(pbvr_core::Error::Internal("no subpixel buffer after a draw".into()));
+    /// Per ensemble: splat this rank's cells, composite the keys over the ranks, resolve on
+    /// rank 0 into the running picture (the other ranks' stays black).
+    fn draw(&mut self, frame: &Prepared<'_>, draw: &Draw, out: Output<'_>) -> pbvr_core::Result<DrawStats> {
+        let t0 = Instant::now();
+        let Output::Host(acc) = out else {
+            return Err(pbvr_core::Error::Refused(
+                "an MPI frame is read into host memory (no resident picture)".into(),
+            ));
         };
-        let k = k as usize;
-        let schedule = if k > 1 { Schedule::BinarySwap } else { self.schedule };
-        let sent = match schedule {
-            Schedule::Reduce => reduce(&self.world.0, keys, &mut self.scratch),
-            Schedule::Tiles => tiles(&self.world.0, keys, w, h, &mut self.scratch),
-            Schedule::BinarySwap => binary_swap(&self.world.0, keys, k, &mut self.scratch),
-        };
-        self.stats.buffers += 1;
-        self.stats.bytes_sent += sent;
-        self.stats.ms += t.elapsed().as_secs_f64() * 1e3;
-        if self.root() {
-            st.resolve_ms = self.cpu.resolve_last(frame, weight, acc)?;
+        if !draw.accumulate {
+            acc.fill([0.0; 3]);
         }
-        Ok(st)
+        let mut total = DrawStats::default();
+        for e in draw.ensembles.clone() {
+            if frame.control.cancelled() {
+                return Err(pbvr_core::Error::Cancelled);
+            }
+            let t = Instant::now();
+            let mut st = self.cpu.splat_only(frame, e)?;
+            self.stats.splat_ms += t.elapsed().as_secs_f64() * 1e3;
+            let t = Instant::now();
+            let (w, h) = (frame.view.width as usize, frame.view.height as usize);
+            let Some((keys, k)) = self.cpu.keys_mut() else {
+                return Err(pbvr_core::Error::Internal("no subpixel buffer after a draw".into()));
+            };
+            let k = k as usize;
+            let schedule = if k > 1 { Schedule::BinarySwap } else { self.schedule };
+            let sent = match schedule {
+                Schedule::Reduce => reduce(&self.world.0, keys, &mut self.scratch),
+                Schedule::Tiles => tiles(&self.world.0, keys, w, h, &mut self.scratch),
+                Schedule::BinarySwap => binary_swap(&self.world.0, keys, k, &mut self.scratch),
+            };
+            self.stats.buffers += 1;
+            self.stats.bytes_sent += sent;
+            self.stats.ms += t.elapsed().as_secs_f64() * 1e3;
+            if self.root() {
+                let t = Instant::now();
+                self.cpu.resolve_into(frame, draw.weight, acc)?;
+                st.resolve_ms = t.elapsed().as_secs_f64() * 1e3;
+            }
+            total.add(&st);
+        }
+        total.device.host_ms = t0.elapsed().as_secs_f64() * 1e3;
+        Ok(total)
     }
 
-    fn resolve_last(&mut self, frame: &Prepared<'_>, weight: f32, acc: &mut [[f32; 3]]) -> pbvr_core::Result<f64> {
+    fn resolve_last(&mut self, frame: &Prepared<'_>, weight: f32, out: Output<'_>) -> pbvr_core::Result<f64> {
+        let Output::Host(acc) = out else {
+            return Err(pbvr_core::Error::Refused(
+                "an MPI frame is read into host memory (no resident picture)".into(),
+            ));
+        };
+        acc.fill([0.0; 3]);
+        let t = Instant::now();
         if self.root() {
-            self.cpu.resolve_last(frame, weight, acc)
-        } else {
-            Ok(0.0)
+            self.cpu.resolve_into(frame, weight, acc)?;
         }
+        Ok(t.elapsed().as_secs_f64() * 1e3)
+    }
+
+    fn read_picture(&mut self, _scale: f32, _out: &mut [[f32; 3]]) -> pbvr_core::Result<()> {
+        Err(pbvr_core::Error::Refused("an MPI frame is read into host memory (no resident picture)".into()))
+    }
+
+    fn as_any_mut(&mut self) -> &mut dyn std::any::Any {
+        self
     }
 }
 

@@ -4,7 +4,7 @@
 //! single-process render of the whole mesh exactly. Also: a `.pvtu` written by
 //! `write_pvtu` loads and renders exactly as the original. Reads ../shared (rfa).
 
-use pbvr_core::backend::{Backend, Capabilities, CpuBackend, DrawStats, Prepared};
+use pbvr_core::backend::{Backend, Capabilities, CpuBackend, Draw, DrawStats, Output, Prepared};
 use pbvr_core::{Camera, Frame, Mesh, Mode, Scene};
 use pbvr_mpi::merge::merge_into;
 use pbvr_mpi::partition;
@@ -30,13 +30,22 @@ impl Backend for Collect {
     fn capabilities(&self) -> Capabilities {
         self.cpu.capabilities()
     }
-    fn draw(&mut self, f: &Prepared<'_>, e: u32, _w: f32, _acc: &mut [[f32; 3]]) -> pbvr_core::Result<DrawStats> {
-        let st = self.cpu.splat_only(f, e)?;
-        self.keys.push(self.cpu.keys_mut().unwrap().0.to_vec());
-        Ok(st)
+    fn draw(&mut self, f: &Prepared<'_>, d: &Draw, _out: Output<'_>) -> pbvr_core::Result<DrawStats> {
+        let mut total = DrawStats::default();
+        for e in d.ensembles.clone() {
+            total.add(&self.cpu.splat_only(f, e)?);
+            self.keys.push(self.cpu.keys_mut().unwrap().0.to_vec());
+        }
+        Ok(total)
     }
-    fn resolve_last(&mut self, f: &Prepared<'_>, w: f32, acc: &mut [[f32; 3]]) -> pbvr_core::Result<f64> {
-        self.cpu.resolve_last(f, w, acc)
+    fn resolve_last(&mut self, f: &Prepared<'_>, w: f32, out: Output<'_>) -> pbvr_core::Result<f64> {
+        self.cpu.resolve_last(f, w, out)
+    }
+    fn read_picture(&mut self, s: f32, out: &mut [[f32; 3]]) -> pbvr_core::Result<()> {
+        self.cpu.read_picture(s, out)
+    }
+    fn as_any_mut(&mut self) -> &mut dyn std::any::Any {
+        self
     }
 }
 
@@ -44,14 +53,25 @@ impl Backend for Inject {
     fn capabilities(&self) -> Capabilities {
         self.cpu.capabilities()
     }
-    fn draw(&mut self, f: &Prepared<'_>, e: u32, w: f32, acc: &mut [[f32; 3]]) -> pbvr_core::Result<DrawStats> {
-        let st = self.cpu.splat_only(f, e)?;
-        self.cpu.keys_mut().unwrap().0.copy_from_slice(&self.keys[e as usize]);
-        self.cpu.resolve_last(f, w, acc)?;
-        Ok(st)
+    fn draw(&mut self, f: &Prepared<'_>, d: &Draw, out: Output<'_>) -> pbvr_core::Result<DrawStats> {
+        let Output::Host(acc) = out else { panic!("the test reads into host memory") };
+        acc.fill([0.0; 3]);
+        let mut total = DrawStats::default();
+        for e in d.ensembles.clone() {
+            total.add(&self.cpu.splat_only(f, e)?);
+            self.cpu.keys_mut().unwrap().0.copy_from_slice(&self.keys[e as usize]);
+            self.cpu.resolve_into(f, d.weight, acc)?;
+        }
+        Ok(total)
     }
-    fn resolve_last(&mut self, f: &Prepared<'_>, w: f32, acc: &mut [[f32; 3]]) -> pbvr_core::Result<f64> {
-        self.cpu.resolve_last(f, w, acc)
+    fn resolve_last(&mut self, f: &Prepared<'_>, w: f32, out: Output<'_>) -> pbvr_core::Result<f64> {
+        self.cpu.resolve_last(f, w, out)
+    }
+    fn read_picture(&mut self, s: f32, out: &mut [[f32; 3]]) -> pbvr_core::Result<()> {
+        self.cpu.read_picture(s, out)
+    }
+    fn as_any_mut(&mut self) -> &mut dyn std::any::Any {
+        self
     }
 }
 

@@ -128,7 +128,7 @@ fn measure(a: &Args, scene: &Scene, mesh: &pbvr_core::Mesh, kind: SplatKind, loa
         frame_scene.camera = bench::rotate(&scene.camera, a.degrees * a.warmup as f64)?;
         let (roof, (w, h)) = frame.inspect(mesh, &frame_scene, |r| -> Result<_> {
             let buffer = SplatBuffer::new(r.view.width, r.view.height)?;
-            Ok((bench::roofline(r, &buffer, kind, candidates.round().max(1.0) as u64), (r.view.width, r.view.height)))
+            Ok((bench::roofline(r, &buffer, kind, candidates.round().max(1.0) as u64)?, (r.view.width, r.view.height)))
         })??;
         drop(frame);
         let k = bench::splat_kernels(w, h, 12_000_000)?;

@@ -7,7 +7,7 @@
 //! are drawn front to back with occlusion culling on screen tiles
 //! (`splat::tiles`; the picture is the same bit for bit without it).
 
-use super::{Backend, Capabilities, DrawStats, KeyPacking, StageAllocs};
+use super::{Backend, Capabilities, Draw, DrawStats, KeyPacking, Output, StageAllocs};
 use crate::error::{Error, Result};
 use crate::limits;
 use crate::prepare::Prepared;
@@ -54,6 +54,9 @@ pub struct CpuBackend {
     /// Deep entries drawn as stratified trees (the default; see [`CpuBackend::with_strata`]).
     strata: bool,
     tiles: Option<Tiles>,
+    /// The running picture of [`Output::Resident`] draws, and its size.
+    picture: Vec<[f32; 3]>,
+    resident: Option<(u32, u32)>,
 }
 
 impl std::fmt::Debug for CpuBackend {
@@ -106,6 +109,8 @@ impl CpuBackend {
             occlusion: true,
             strata: true,
             tiles: None,
+            picture: Vec::new(),
+            resident: None,
         }
     }
 
@@ -216,8 +221,14 @@ impl CpuBackend {
 }
 
 impl CpuBackend {
-    /// Resolves the current buffer into `acc` with `frame`'s tables and settings.
-    fn resolve(&self, frame: &Prepared<'_>, weight: f32, acc: &mut [[f32; 3]]) -> Result<()> {
+    /// Resolves the current subpixel buffer with `frame`'s tables and settings and adds
+    /// `weight` × the picture into `acc` (W × H): after [`CpuBackend::splat_only`] (and a
+    /// distributed renderer's compositing of [`CpuBackend::keys_mut`]).
+    pub fn resolve_into(&self, frame: &Prepared<'_>, weight: f32, acc: &mut [[f32; 3]]) -> Result<()> {
+        let npix = frame.width as usize * frame.height as usize;
+        if acc.len() != npix {
+            return Err(Error::Internal(format!("picture of {} pixels for a {npix}-pixel frame", acc.len())));
+        }
         let level = frame.view.level;
         let (w, h) = (frame.view.width, frame.view.height);
         match (&self.layered, &self.buffer) {
@@ -257,40 +268,127 @@ impl Backend for CpuBackend {
         }
     }
 
-    fn draw(&mut self, frame: &Prepared<'_>, ensemble: u32, weight: f32, acc: &mut [[f32; 3]]) -> Result<DrawStats> {
-        let npix = frame.width as usize * frame.height as usize;
-        if acc.len() != npix {
-            return Err(Error::Internal(format!("picture of {} pixels for a {npix}-pixel frame", acc.len())));
+    fn draw(&mut self, frame: &Prepared<'_>, draw: &Draw, out: Output<'_>) -> Result<DrawStats> {
+        let t0 = Instant::now();
+        let mut own = std::mem::take(&mut self.picture);
+        let resident = matches!(out, Output::Resident);
+        let drawn = self.draw_into(frame, draw, out, &mut own);
+        self.picture = own;
+        if resident {
+            self.resident = drawn.is_ok().then_some((frame.width, frame.height));
         }
-        let mut st = self.splat_only(frame, ensemble)?;
-        let c = &frame.control;
-        let (t, a) = (Instant::now(), c.allocations());
-        self.resolve(frame, weight, acc)?;
-        st.resolve_ms = ms(t);
-        st.allocs.resolve = c.allocations() - a;
+        let mut st = drawn?;
+        st.device.host_ms = ms(t0);
         Ok(st)
     }
 
-    fn resolve_last(&mut self, frame: &Prepared<'_>, weight: f32, acc: &mut [[f32; 3]]) -> Result<f64> {
+    fn resolve_last(&mut self, frame: &Prepared<'_>, weight: f32, out: Output<'_>) -> Result<f64> {
         let t = Instant::now();
         if self.empty {
             return Err(Error::Refused("no particles were drawn since the buffer was cleared".into()));
         }
-        self.resolve(frame, weight, acc)?;
+        let mut own = std::mem::take(&mut self.picture);
+        let done = (|| {
+            let acc = self.running(frame, out, &mut own, false)?;
+            self.resolve_into(frame, weight, acc)
+        })();
+        self.picture = own;
+        done?;
         Ok(ms(t))
+    }
+
+    fn read_picture(&mut self, scale: f32, out: &mut [[f32; 3]]) -> Result<()> {
+        if self.resident.is_none() || out.len() != self.picture.len() {
+            return Err(Error::Refused(format!(
+                "no resident picture of {} pixels to read (the last resident draw had {})",
+                out.len(),
+                self.picture.len()
+            )));
+        }
+        for (o, p) in out.iter_mut().zip(&self.picture) {
+            *o = p.map(|c| c * scale);
+        }
+        Ok(())
+    }
+
+    fn as_any_mut(&mut self) -> &mut dyn std::any::Any {
+        self
+    }
+}
+
+impl CpuBackend {
+    /// The running picture `out` names (the caller's pixels, or `own` for a resident draw),
+    /// sized to the frame and cleared unless `accumulate`.
+    fn running<'p>(
+        &self,
+        frame: &Prepared<'_>,
+        out: Output<'p>,
+        own: &'p mut Vec<[f32; 3]>,
+        accumulate: bool,
+    ) -> Result<&'p mut [[f32; 3]]> {
+        let npix = frame.width as usize * frame.height as usize;
+        let acc: &'p mut [[f32; 3]] = match out {
+            Output::Host(acc) => acc,
+            Output::Resident => {
+                if own.len() != npix || (accumulate && self.resident != Some((frame.width, frame.height))) {
+                    if accumulate {
+                        return Err(Error::Refused(
+                            "accumulating onto a resident picture of another size: draw the frame anew".into(),
+                        ));
+                    }
+                    own.clear();
+                    own.resize(npix, [0.0; 3]);
+                }
+                own
+            }
+        };
+        if acc.len() != npix {
+            return Err(Error::Internal(format!("picture of {} pixels for a {npix}-pixel frame", acc.len())));
+        }
+        if !accumulate {
+            acc.fill([0.0; 3]);
+        }
+        Ok(acc)
+    }
+
+    /// Every ensemble of `draw`: splat, then resolve into the running picture.
+    fn draw_into(
+        &mut self,
+        frame: &Prepared<'_>,
+        draw: &Draw,
+        out: Output<'_>,
+        own: &mut Vec<[f32; 3]>,
+    ) -> Result<DrawStats> {
+        let acc = self.running(frame, out, own, draw.accumulate)?;
+        let mut total = DrawStats::default();
+        for e in draw.ensembles.clone() {
+            if frame.control.cancelled() {
+                return Err(Error::Cancelled);
+            }
+            let mut st = self.splat_only(frame, e)?;
+            let c = &frame.control;
+            let (t, a) = (Instant::now(), c.allocations());
+            self.resolve_into(frame, draw.weight, acc)?;
+            st.resolve_ms = ms(t);
+            st.allocs.resolve = c.allocations() - a;
+            total.add(&st);
+        }
+        Ok(total)
     }
 }
 
 impl CpuBackend {
     /// Draws ensemble `ensemble` of `frame` into the subpixel buffer without resolving it
-    /// ([`Backend::draw`] is this then the resolve): the keys are then in
-    /// [`CpuBackend::keys_mut`], and [`Backend::resolve_last`] resolves them.
+    /// ([`Backend::draw`] is this then the resolve, per ensemble): the keys are then in
+    /// [`CpuBackend::keys_mut`], and [`CpuBackend::resolve_into`] resolves them.
     pub fn splat_only(&mut self, frame: &Prepared<'_>, ensemble: u32) -> Result<DrawStats> {
         let c = &frame.control;
         let mut st = DrawStats::default();
         let (t, a) = (Instant::now(), c.allocations());
         // A plan borrowed from a cache is reused across frames: keep its prefix sums.
-        let (owned, kept) = match &frame.plan {
+        let (owned, kept) = match frame.plan.as_ref().ok_or_else(|| {
+            Error::Internal("the CPU backend was given no host plan (it plans no views itself)".into())
+        })? {
             Cow::Borrowed(plan) => (None, Some(self.kept_offsets(plan, frame.seed, ensemble))),
             Cow::Owned(plan) => (Some(plan.offsets(frame.seed, ensemble)), None),
         };
@@ -313,7 +411,7 @@ impl CpuBackend {
             (None, Some(i)) => &self.offsets[i].3,
             (None, None) => return Err(Error::Internal("no prefix sum for the draw".into())),
         };
-        let plan = &frame.plan;
+        let plan = frame.host_plan()?;
         let (w, h) = (frame.view.width, frame.view.height);
         let mut tiles = match self.tiles.take() {
             Some(mut t) if t.width == w && t.height == h => {

@@ -1,10 +1,12 @@
 //! Where a backend plugs in: the [`Backend`] trait, the [`Capabilities`] a
 //! backend reports, and everything a backend gets to draw with — the prepared
 //! frame ([`Prepared`]: view, per-cell plan, scalars, lookup tables, settings)
-//! and the types inside it. The frame loop ([`crate::Frame`]) prepares a
-//! frame once (plan cache, tables) and asks its backend to draw each ensemble
-//! into the running picture; the CPU backend ([`CpuBackend`]) lives here, the
-//! GPU backend in the `pbvr-gpu` crate.
+//! and the types inside it — and what a draw is ([`Draw`]: which ensembles,
+//! weighted how) and where its picture goes ([`Output`]). The frame loop
+//! ([`crate::Frame`]) prepares a frame once (plan cache, tables, and the view's
+//! plan unless the backend plans views itself) and asks its backend to draw all
+//! its ensembles into the running picture in one call; the CPU backend
+//! ([`CpuBackend`]) lives here, the GPU backend in the `pbvr-gpu` crate.
 //!
 //! A backend must follow the rules of `pbvr-kernels` (hash, counts, fold,
 //! acceptance, keys, resolve), so every backend draws the same particles for
@@ -13,7 +15,7 @@
 mod cpu;
 
 pub use crate::prepare::{Control, Prepared, Progress};
-pub use crate::prepare::{Lut, Perspective, Plan, PrepareStats, Scalars, View, LUT_SIZE};
+pub use crate::prepare::{Lut, Perspective, Plan, PlanCache, PrepareStats, Scalars, View, ViewFree, LUT_SIZE};
 pub use crate::sample::SampleStats;
 pub use cpu::{CpuBackend, SplatKind};
 
@@ -49,10 +51,11 @@ pub struct Capabilities {
     pub notes: Vec<String>,
 }
 
-/// What one draw did: particle counts and milliseconds per stage.
+/// What one draw did: particle counts, milliseconds per stage, and its device traffic.
 #[derive(Clone, Copy, Debug, Default, serde::Serialize)]
 pub struct DrawStats {
-    /// Candidates, accepted, drawn.
+    /// Candidates, accepted, drawn (all ensembles of the draw). For a [`Output::Resident`]
+    /// draw on a device these may be the counts of an earlier draw ([`DrawStats::late`]).
     pub sample: SampleStats,
     /// Stochastic rounding of the counts and their prefix sum.
     pub count_ms: f64,
@@ -62,6 +65,103 @@ pub struct DrawStats {
     pub resolve_ms: f64,
     /// Heap allocations per stage, when the frame has an allocation probe.
     pub allocs: StageAllocs,
+    /// The plan as the backend made it, for a backend that plans views itself
+    /// ([`Backend::plans_views`]): the frame reports these instead of the host's.
+    pub plan: Option<DevicePlan>,
+    /// What the draw cost the host and the bus.
+    pub device: DeviceCounters,
+    /// The counts in `sample` (and `plan`) are those of an earlier draw: a device that leaves
+    /// the picture resident reads its counters back without waiting, one frame later.
+    pub late: bool,
+}
+
+impl DrawStats {
+    /// Adds the counts, times and traffic of `o` (a later ensemble of the same draw).
+    pub fn add(&mut self, o: &DrawStats) {
+        self.sample = self.sample + o.sample;
+        self.count_ms += o.count_ms;
+        self.generate_splat_ms += o.generate_splat_ms;
+        self.resolve_ms += o.resolve_ms;
+        self.allocs.count += o.allocs.count;
+        self.allocs.generate_splat += o.allocs.generate_splat;
+        self.allocs.resolve += o.allocs.resolve;
+        self.device += o.device;
+        self.late |= o.late;
+        if o.plan.is_some() {
+            self.plan = o.plan;
+        }
+    }
+}
+
+/// The plan of a view as a backend that plans on its device counted it.
+#[derive(Clone, Copy, Debug, Default, serde::Serialize)]
+pub struct DevicePlan {
+    /// Cell counts (as [`PrepareStats`]; volumes are not summed on the device and stay 0).
+    pub stats: PrepareStats,
+    /// Σ expected candidates per ensemble.
+    pub expected_total: f64,
+}
+
+/// Host and bus work of one draw: what keeps a device frame from being resident. All zero on
+/// the CPU but `host_ms` (the whole draw runs on the host there).
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
+pub struct DeviceCounters {
+    /// Queue submissions.
+    pub submits: u32,
+    /// Times the host waited for the device.
+    pub host_waits: u32,
+    /// Bytes written to the device (uploads, uniforms).
+    pub upload_bytes: u64,
+    /// Bytes read back from the device.
+    pub readback_bytes: u64,
+    /// Host milliseconds in the draw, waits excluded.
+    pub host_ms: f64,
+}
+
+impl std::ops::AddAssign for DeviceCounters {
+    fn add_assign(&mut self, o: DeviceCounters) {
+        self.submits += o.submits;
+        self.host_waits += o.host_waits;
+        self.upload_bytes += o.upload_bytes;
+        self.readback_bytes += o.readback_bytes;
+        self.host_ms += o.host_ms;
+    }
+}
+
+/// Which ensembles a draw adds to the backend's running picture, and how.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Draw {
+    /// Ensembles drawn, each with its own random streams (`0..n` for a whole frame of n).
+    pub ensembles: std::ops::Range<u32>,
+    /// Weight of each ensemble's picture (1/n for a whole frame).
+    pub weight: f32,
+    /// Add to the running picture (progressive refinement) instead of starting it anew.
+    pub accumulate: bool,
+}
+
+impl Draw {
+    /// A whole frame of `n` ensembles (at least one), each weighted 1/n, from a fresh picture.
+    pub fn frame(n: u32) -> Draw {
+        let n = n.max(1);
+        Draw { ensembles: 0..n, weight: 1.0 / n as f32, accumulate: false }
+    }
+
+    /// Ensemble `e` alone with `weight`, added to the running picture.
+    pub fn add(e: u32, weight: f32) -> Draw {
+        Draw { ensembles: e..e + 1, weight, accumulate: true }
+    }
+}
+
+/// Where the running picture is after a draw.
+#[derive(Debug)]
+pub enum Output<'a> {
+    /// In host memory (W × H, row-major), as the CLI, Python and MPI use it. The CPU keeps its
+    /// running picture there (pass the same pixels to each accumulating draw); a device reads
+    /// its picture back into it once per draw.
+    Host(&'a mut [[f32; 3]]),
+    /// With the backend: a window shows it from the device ([`Backend::as_any_mut`]), and
+    /// [`Backend::read_picture`] reads it when asked. No read-back, no wait.
+    Resident,
 }
 
 /// Heap allocations of one draw per stage (counted by a probe the caller provides).
@@ -75,21 +175,39 @@ pub struct StageAllocs {
     pub resolve: u64,
 }
 
-/// A renderer of prepared frames: samples, splats and resolves one ensemble at a time.
+/// A renderer of prepared frames: samples, splats and resolves whole frames (all their
+/// ensembles and layers) into a running picture it keeps until a caller asks for it.
 pub trait Backend: Send {
     /// What this backend is and can do.
     fn capabilities(&self) -> Capabilities;
 
-    /// Draws ensemble `ensemble` of `frame` and adds `weight` × its picture into `acc`
-    /// (row-major, `frame.width() × frame.height()` pixels). Buffers are the backend's and are
-    /// reused across calls; resident data may be keyed by [`Plan::id`].
-    fn draw(&mut self, frame: &Prepared<'_>, ensemble: u32, weight: f32, acc: &mut [[f32; 3]]) -> Result<DrawStats>;
+    /// Whether the backend plans each view itself from the view-independent plan cache
+    /// ([`Prepared::cache`]; the GPU, on its device): the frame loop then hands it no host plan
+    /// ([`Prepared::plan`] is `None`). False by default: the frame loop plans the view.
+    fn plans_views(&self) -> bool {
+        false
+    }
 
-    /// Resolves the subpixels of the last draw again with `frame`'s colour table, background
-    /// and depth enhancement, adding `weight` × the picture into `acc`: a colour-only change of
-    /// the transfer function without new particles. Returns the milliseconds it took; refused
-    /// when nothing of that size and layer count was drawn.
-    fn resolve_last(&mut self, frame: &Prepared<'_>, weight: f32, acc: &mut [[f32; 3]]) -> Result<f64>;
+    /// Draws the ensembles of `draw` of `frame`, each weighted `draw.weight`, into the running
+    /// picture (started anew unless `draw.accumulate`), which ends in `out`. Buffers are the
+    /// backend's and are reused across calls; resident data may be keyed by [`Plan::id`] and
+    /// the cache's identity.
+    fn draw(&mut self, frame: &Prepared<'_>, draw: &Draw, out: Output<'_>) -> Result<DrawStats>;
+
+    /// Resolves the subpixels of the last draw's last ensemble again with `frame`'s colour
+    /// table, background and depth enhancement: the running picture becomes `weight` × that
+    /// picture (a colour-only change of the transfer function without new particles), in `out`.
+    /// Returns the milliseconds it took; refused when nothing of that size and layer count was
+    /// drawn.
+    fn resolve_last(&mut self, frame: &Prepared<'_>, weight: f32, out: Output<'_>) -> Result<f64>;
+
+    /// Reads the running picture of the last [`Output::Resident`] draw, times `scale`, into
+    /// `out` (W × H). Refused when there is none of that size.
+    fn read_picture(&mut self, scale: f32, out: &mut [[f32; 3]]) -> Result<()>;
+
+    /// The backend as `Any`, for a front end that uses what only one backend has (a window
+    /// showing the GPU's resident picture as a texture).
+    fn as_any_mut(&mut self) -> &mut dyn std::any::Any;
 }
 
 impl<B: Backend + ?Sized> Backend for Box<B> {
@@ -97,11 +215,23 @@ impl<B: Backend + ?Sized> Backend for Box<B> {
         (**self).capabilities()
     }
 
-    fn draw(&mut self, frame: &Prepared<'_>, ensemble: u32, weight: f32, acc: &mut [[f32; 3]]) -> Result<DrawStats> {
-        (**self).draw(frame, ensemble, weight, acc)
+    fn plans_views(&self) -> bool {
+        (**self).plans_views()
     }
 
-    fn resolve_last(&mut self, frame: &Prepared<'_>, weight: f32, acc: &mut [[f32; 3]]) -> Result<f64> {
-        (**self).resolve_last(frame, weight, acc)
+    fn draw(&mut self, frame: &Prepared<'_>, draw: &Draw, out: Output<'_>) -> Result<DrawStats> {
+        (**self).draw(frame, draw, out)
+    }
+
+    fn resolve_last(&mut self, frame: &Prepared<'_>, weight: f32, out: Output<'_>) -> Result<f64> {
+        (**self).resolve_last(frame, weight, out)
+    }
+
+    fn read_picture(&mut self, scale: f32, out: &mut [[f32; 3]]) -> Result<()> {
+        (**self).read_picture(scale, out)
+    }
+
+    fn as_any_mut(&mut self) -> &mut dyn std::any::Any {
+        (**self).as_any_mut()
     }
 }

@@ -397,11 +397,38 @@ enum Base {
 /// `cells_near_clipped` as 0.
 #[derive(Clone, Debug)]
 pub struct PlanCache {
+    /// Identity of this cache's inputs, unique in the process (a rescaled p_max is new).
+    id: u64,
     key: CacheKey,
     cells_total: u64,
     base: Base,
     /// Paper mode's V_grid (0 in physical mode).
     v_grid: f64,
+}
+
+/// The view-independent plan of a [`PlanCache`] ([`PlanCache::view_free`]): what a backend
+/// that plans views on its device needs besides the mesh and the view.
+#[derive(Clone, Copy, Debug)]
+pub enum ViewFree<'a> {
+    /// Paper mode: every kept cell (`plan.cells`) with its Eq. 1 count `plan.expected[i]`
+    /// = V_cell · `per_volume` (p_max / V_grid), acceptance factor 1, and hash words
+    /// (`plan.words`, the global cell ids when the mesh has them).
+    Paper {
+        /// The plan of every view (no culling).
+        plan: &'a Plan,
+        /// p_max / V_grid.
+        per_volume: f64,
+    },
+    /// Physical mode: the cells with τ_max > 0 and their τ_max; the view sets each cell's
+    /// density bound ([`PlanCache::plan`]'s rule).
+    Physical {
+        /// Cells that may draw candidates.
+        cells: &'a [u32],
+        /// τ_max per cell over its scalar interval.
+        tau: &'a [f64],
+        /// Cells skipped as transparent.
+        skipped: u64,
+    },
 }
 
 /// A cell's 4 world vertices, their homogeneous subpixel coordinates and (X, Y, z), its smallest
@@ -800,7 +827,31 @@ impl PlanCache {
                 Base::Physical { cells, tau, skipped }
             }
         };
-        Ok(PlanCache { key, cells_total, base, v_grid: paper_v_grid })
+        Ok(PlanCache { id: next_plan_id(), key, cells_total, base, v_grid: paper_v_grid })
+    }
+
+    /// Identity of the cache's inputs, unique in the process: a backend may keep data derived
+    /// from them on its device for as long as a frame hands it a cache of the same id.
+    pub fn id(&self) -> u64 {
+        self.id
+    }
+
+    /// Density model.
+    pub fn mode(&self) -> Mode {
+        self.key.mode
+    }
+
+    /// Tetrahedra of the mesh the cache was built for.
+    pub fn cells_total(&self) -> u64 {
+        self.cells_total
+    }
+
+    /// The view-independent plan, for a backend that plans each view itself (on its device).
+    pub fn view_free(&self) -> ViewFree<'_> {
+        match &self.base {
+            Base::Paper(plan) => ViewFree::Paper { plan, per_volume: self.key.particles as f64 / self.v_grid },
+            Base::Physical { cells, tau, skipped } => ViewFree::Physical { cells, tau, skipped: *skipped },
+        }
     }
 
     /// p_max this cache was built for (0 in physical mode).
@@ -834,6 +885,7 @@ impl PlanCache {
         plan.expected = expected;
         plan.expected_total = total;
         plan.id = next_plan_id();
+        self.id = next_plan_id();
         self.key.particles = particles;
         Ok(true)
     }

@@ -4,7 +4,7 @@
 //! tables, and the settings (seed, layers, depth enhancement, background) —
 //! plus the frame's controls (cancel flag, progress, allocation probe).
 
-use super::{Lut, Plan, Scalars, View};
+use super::{Lut, Plan, PlanCache, Scalars, View};
 use crate::mesh::Mesh;
 use crate::scene::Mode;
 use std::borrow::Cow;
@@ -62,8 +62,11 @@ pub struct Prepared<'a> {
     pub mesh: &'a Mesh,
     /// The subpixel view (camera fitted to the mesh).
     pub view: View,
-    /// Per-cell plan (borrowed from the frame's plan cache, or made for this view).
-    pub plan: Cow<'a, Plan>,
+    /// The view's per-cell plan (borrowed from the frame's plan cache, or made for this view);
+    /// `None` for a backend that plans views itself (`Backend::plans_views`) from `cache`.
+    pub plan: Option<Cow<'a, Plan>>,
+    /// The view-independent plan cache the plan comes from.
+    pub cache: &'a PlanCache,
     /// Scalar source.
     pub scalars: Scalars<'a>,
     /// Paper: opacity a(s); physical: extinction τ(s).
@@ -93,7 +96,15 @@ pub struct Prepared<'a> {
 impl Prepared<'_> {
     /// Density model of the plan.
     pub fn mode(&self) -> Mode {
-        self.plan.mode
+        self.cache.mode()
+    }
+
+    /// The view's plan made on the host; an internal error for a backend that plans views
+    /// itself (it was given none).
+    pub fn host_plan(&self) -> crate::Result<&Plan> {
+        self.plan.as_deref().ok_or_else(|| {
+            crate::Error::Internal("this frame has no host plan: its backend plans views on its device".into())
+        })
     }
 
     /// Reports `n` more candidates done to the progress hook.
