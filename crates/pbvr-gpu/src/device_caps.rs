@@ -74,6 +74,9 @@ pub struct DeviceCaps {
     pub key64_supported: bool,
     /// Whether per-pass GPU timestamps are available.
     pub timestamps: bool,
+    /// Whether the key64 tier can keep K layers (64-bit atomics that return their old
+    /// value, `SHADER_INT64_ATOMIC_ALL_OPS`); key32 always can.
+    pub layers64: bool,
     /// Largest storage buffer binding, bytes.
     pub max_storage_binding: u64,
     /// Largest buffer, bytes.
@@ -164,6 +167,9 @@ impl Gpu {
         let mut required = wgpu::Features::empty();
         if tier == Tier::Key64 {
             required |= KEY64_FEATURES;
+            if adapter.features().contains(wgpu::Features::SHADER_INT64_ATOMIC_ALL_OPS) {
+                required |= wgpu::Features::SHADER_INT64_ATOMIC_ALL_OPS;
+            }
         }
         if timestamps {
             required |= wgpu::Features::TIMESTAMP_QUERY;
@@ -207,6 +213,7 @@ impl Gpu {
             t => t,
         };
         let timestamps = features.contains(wgpu::Features::TIMESTAMP_QUERY);
+        let layers64 = tier == Tier::Key64 && features.contains(wgpu::Features::SHADER_INT64_ATOMIC_ALL_OPS);
         let limits = device.limits();
         let lost = Arc::new(AtomicBool::new(false));
         let lost_reason = Arc::new(Mutex::new(String::new()));
@@ -230,6 +237,7 @@ impl Gpu {
             tier,
             key64_supported,
             timestamps,
+            layers64,
             max_storage_binding: limits.max_storage_buffer_binding_size,
             max_buffer: limits.max_buffer_size,
             max_workgroups_per_dim: limits.max_compute_workgroups_per_dimension,

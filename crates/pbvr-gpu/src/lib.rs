@@ -1,13 +1,18 @@
 //! pbvr-gpu: the GPU backend of pbvr. The same particles as the CPU pipeline
 //! — generated, rejected, projected and splatted by wgpu compute shaders that
 //! port `pbvr-kernels` line by line (same hash, counts, fold, acceptance, key
-//! packing, resolve) — in paper and physical mode. docs/gpu.md has the tiers,
-//! the limits and what differs from the CPU and why.
+//! packing, resolve) — in paper and physical mode, with layers. A frame stays on
+//! the device: the mesh, field, plan cache and tables go up once, the device
+//! plans each view itself (projection, culling, bounds, the frustum split), and
+//! the whole frame is one submission; the picture is read back once or shown
+//! from the device. docs/gpu.md has the tiers, the limits and what differs from
+//! the CPU and why.
 //!
 //! - [`device_caps`]: adapter, backend, limits and the key tier ([`Tier`]);
-//! - [`passes`]: one WGSL file per pass beside the Rust that dispatches it (counts,
-//!   prefix sum, generate + splat, resolve) and the kernel probe for the golden test;
-//! - [`frame`]: the frame driver ([`GpuBackend`]): upload, chunking, ensembles, read-back;
+//! - [`passes`]: one WGSL file per pass beside the Rust that dispatches it (projection, plan,
+//!   split, counts, prefix sum, generate + splat, resolve, present) and the kernel probe;
+//! - [`resident`]: what stays on the device between frames;
+//! - [`frame`]: the frame driver ([`GpuBackend`]): layout, uniforms, one submission, read-back;
 //! - [`pool`]: buffers reused across frames; [`timing`]: per-pass GPU timestamps;
 //! - the `pbvr_core::backend::Backend` implementation, and [`render_scene`]: a scene to a
 //!   picture through `pbvr_core::Frame`, like `pbvr_core::render`.
@@ -19,6 +24,7 @@ pub mod error;
 pub mod frame;
 pub mod passes;
 pub mod pool;
+pub mod resident;
 pub mod timing;
 
 pub use device_caps::{DeviceCaps, Gpu, GpuOptions, Tier};
@@ -50,7 +56,11 @@ impl Backend for GpuBackend {
             },
             // Bands lift the binding limit; the subpixel count stays within u32 indices.
             max_buffer_bytes: pbvr_core::limits::MAX_BUFFER_BYTES.min(c.max_buffer.max(self.gpu.binding_limit())),
-            max_layers: 1,
+            max_layers: if self.gpu.caps.tier == Tier::Key32 || self.gpu.caps.layers64 {
+                pbvr_core::limits::MAX_LAYERS
+            } else {
+                1
+            },
             notes: vec![
                 format!("tier {}", c.tier.name()),
                 format!("storage binding {:.0} MiB", self.gpu.binding_limit() as f64 / (1u64 << 20) as f64),
@@ -59,42 +69,32 @@ impl Backend for GpuBackend {
         }
     }
 
-    /// Stages: count = upload + GPU count and prefix sum, generate_splat = GPU splat, resolve =
-    /// GPU resolve + read-back (GPU times from timestamps; without them the host's wall time
-    /// of the passes goes to generate_splat).
+    /// The GPU plans every view on its device from the plan cache.
+    fn plans_views(&self) -> bool {
+        true
+    }
+
+    /// Stages: count = GPU plan + counts + prefix sum, generate_splat = GPU splat, resolve =
+    /// GPU resolve (timestamps; without them the host's time of the frame goes to
+    /// generate_splat).
     fn draw(&mut self, frame: &Prepared<'_>, draw: &Draw, out: Output<'_>) -> pbvr_core::Result<DrawStats> {
-        let Output::Host(acc) = out else {
-            return Err(pbvr_core::Error::Refused("resident pictures are not implemented yet".into()));
-        };
-        if !draw.accumulate {
-            acc.fill([0.0; 3]);
+        match out {
+            Output::Host(acc) => self.draw_host(frame, draw, acc),
+            Output::Resident => self.draw_resident(frame, draw),
         }
-        let st = self.draw_range(frame, draw.ensembles.clone(), draw.weight, acc).map_err(to_core)?;
-        frame.advance(st.sample.candidates);
-        let (count, splat, resolve) = match st.gpu_ms {
-            Some(t) => (t.count + t.scan, t.splat, t.resolve),
-            None => (0.0, (st.draw_ms - st.readback_ms).max(0.0), 0.0),
-        };
-        self.last_stats = Some(st.clone());
-        Ok(DrawStats {
-            sample: st.sample.into(),
-            count_ms: st.upload_ms + count,
-            generate_splat_ms: splat,
-            resolve_ms: resolve + st.readback_ms,
-            ..Default::default()
-        })
+        .map_err(to_core)
     }
 
     fn resolve_last(&mut self, frame: &Prepared<'_>, weight: f32, out: Output<'_>) -> pbvr_core::Result<f64> {
-        let Output::Host(acc) = out else {
-            return Err(pbvr_core::Error::Refused("resident pictures are not implemented yet".into()));
-        };
-        acc.fill([0.0; 3]);
-        self.resolve_again(frame, weight, acc).map_err(to_core)
+        match out {
+            Output::Host(acc) => self.resolve_again(frame, weight, Some(acc)),
+            Output::Resident => self.resolve_again(frame, weight, None),
+        }
+        .map_err(to_core)
     }
 
-    fn read_picture(&mut self, _scale: f32, _out: &mut [[f32; 3]]) -> pbvr_core::Result<()> {
-        Err(pbvr_core::Error::Refused("resident pictures are not implemented yet".into()))
+    fn read_picture(&mut self, scale: f32, out: &mut [[f32; 3]]) -> pbvr_core::Result<()> {
+        self.read_resident(scale, out).map_err(to_core)
     }
 
     fn as_any_mut(&mut self) -> &mut dyn std::any::Any {

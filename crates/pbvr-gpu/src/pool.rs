@@ -1,6 +1,8 @@
 //! Buffers reused across frames: a [`Pool`] keeps one buffer per role and
 //! grows it (never shrinks) when a frame needs more, so a steady frame loop
-//! allocates nothing on the device. Also the read-back helper.
+//! allocates nothing on the device; its generation tells the bind groups made
+//! against its buffers when they are stale. Also the blocking read-back helper
+//! of the standalone checks (prefix sum, kernel probe).
 
 use crate::device_caps::Gpu;
 use crate::error::{GpuError, Result};
@@ -20,6 +22,7 @@ pub(crate) fn plain(device: &wgpu::Device, label: &str, size: u64, usage: wgpu::
 #[derive(Default)]
 pub struct Pool {
     buffers: HashMap<&'static str, wgpu::Buffer>,
+    generation: u64,
 }
 
 impl Pool {
@@ -35,9 +38,17 @@ impl Pool {
         let fits = self.buffers.get(role).is_some_and(|b| b.size() >= size && b.usage().contains(usage));
         if !fits {
             let grown = (size + size / 4).next_multiple_of(256);
+            let usage = usage | self.buffers.get(role).map_or(wgpu::BufferUsages::empty(), |b| b.usage());
             self.buffers.insert(role, plain(device, role, grown, usage));
+            self.generation += 1;
         }
         &self.buffers[role]
+    }
+
+    /// Changes whenever a buffer is made or replaced: bind groups of an older generation
+    /// name buffers that may be gone.
+    pub fn generation(&self) -> u64 {
+        self.generation
     }
 
     /// The buffer of `role`, if made.

@@ -1,63 +1,52 @@
-//! GPU timestamps per pass (`TIMESTAMP_QUERY`, where the adapter has it):
-//! each compute pass writes a begin and an end timestamp; the ticks are
-//! resolved after every ensemble into a history buffer and summed per pass
-//! kind on read-back. Timestamps may be reordered or reset by the driver, so a
-//! pass whose end precedes its begin counts 0 (clamped); benches take medians
-//! over frames.
+//! GPU timestamps per pass (`TIMESTAMP_QUERY`, where the adapter has it): each
+//! compute pass of a frame writes a begin and an end timestamp; at the frame's
+//! end the ticks are resolved into a buffer that the frame copies beside its
+//! picture and counters, so reading them costs no wait of its own. Timestamps
+//! may be reordered or reset by the driver, so a pass whose end precedes its
+//! begin counts 0 (clamped); benches take medians over frames.
 
 use crate::device_caps::Gpu;
-use crate::error::Result;
 
 /// GPU milliseconds per pass kind.
-#[derive(Clone, Copy, Debug, Default, serde::Serialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
 pub struct PassTimes {
-    /// Per-cell counts.
+    /// Per view: projection, plan and frustum split.
+    pub plan: f64,
+    /// Per-entry counts.
     pub count: f64,
     /// Prefix sum.
     pub scan: f64,
     /// Generate + reject + project + splat.
     pub splat: f64,
-    /// Resolve.
+    /// Resolve (and the frame's presentation).
     pub resolve: f64,
 }
 
 /// Which pass a timestamp pair belongs to.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum PassKind {
-    /// Per-cell counts.
+    /// Projection, plan, split.
+    Plan,
+    /// Per-entry counts.
     Count,
     /// Prefix sum.
     Scan,
     /// Generate + splat.
     Splat,
-    /// Resolve.
+    /// Resolve, presentation.
     Resolve,
 }
 
-/// Queries per ensemble, at most.
-const QUERIES: u32 = 4096;
-/// Timestamps kept per call (8 MiB of history).
-const HISTORY: u64 = 1 << 20;
+/// Timestamps a frame may write (pairs: half as many passes).
+pub const QUERIES: u32 = 512;
 
-/// The query set and its buffers.
+/// The query set and its resolve buffer.
 pub struct Timer {
     set: wgpu::QuerySet,
     resolve: wgpu::Buffer,
-    history: wgpu::Buffer,
-    /// (history index of the pair's first timestamp, kind) of every pair recorded.
-    pairs: Vec<(u64, PassKind)>,
-    used: u64,
+    /// Kinds of the pairs written this frame, in order.
+    pairs: Vec<PassKind>,
     period_ns: f64,
-}
-
-/// One ensemble's timestamps being recorded.
-pub struct TimerFrame<'a> {
-    set: &'a wgpu::QuerySet,
-    resolve: &'a wgpu::Buffer,
-    history: &'a wgpu::Buffer,
-    pairs: &'a mut Vec<(u64, PassKind)>,
-    used: &'a mut u64,
-    next: u32,
 }
 
 impl Timer {
@@ -71,74 +60,53 @@ impl Timer {
         });
         let u = wgpu::BufferUsages::QUERY_RESOLVE | wgpu::BufferUsages::COPY_SRC;
         let resolve = crate::pool::plain(d, "timestamps", QUERIES as u64 * 8, u);
-        let history = crate::pool::plain(
-            d,
-            "timestamp history",
-            HISTORY * 8,
-            wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::COPY_SRC,
-        );
-        Timer { set, resolve, history, pairs: Vec::new(), used: 0, period_ns: gpu.queue.get_timestamp_period() as f64 }
+        Timer { set, resolve, pairs: Vec::new(), period_ns: gpu.queue.get_timestamp_period() as f64 }
     }
 
-    /// Starts recording one ensemble.
-    pub fn begin(&mut self, _ensemble: u32) -> TimerFrame<'_> {
-        TimerFrame {
-            set: &self.set,
-            resolve: &self.resolve,
-            history: &self.history,
-            pairs: &mut self.pairs,
-            used: &mut self.used,
-            next: 0,
-        }
-    }
-
-    /// Reads the history back as milliseconds per pass kind and empties it.
-    pub fn take(&mut self, gpu: &Gpu) -> Result<PassTimes> {
-        let mut t = PassTimes::default();
-        if self.used > 0 {
-            let bytes = crate::pool::read_bytes(gpu, &self.history, 0, self.used * 8, "timestamps")?;
-            let ticks: Vec<u64> = bytemuck::pod_collect_to_vec(&bytes);
-            for &(i, kind) in &self.pairs {
-                let (a, b) = (ticks[i as usize], ticks[i as usize + 1]);
-                let ms = b.saturating_sub(a) as f64 * self.period_ns * 1e-6;
-                match kind {
-                    PassKind::Count => t.count += ms,
-                    PassKind::Scan => t.scan += ms,
-                    PassKind::Splat => t.splat += ms,
-                    PassKind::Resolve => t.resolve += ms,
-                }
-            }
-        }
+    /// Starts a frame (forgets the last one's pairs).
+    pub fn begin(&mut self) {
         self.pairs.clear();
-        self.used = 0;
-        Ok(t)
     }
-}
 
-impl<'a> TimerFrame<'a> {
-    /// The timestamp writes of the next pass, `None` once the query set or the history is full.
-    pub fn writes(&mut self, kind: PassKind) -> Option<wgpu::ComputePassTimestampWrites<'a>> {
-        if self.next + 2 > QUERIES || *self.used + self.next as u64 + 2 > HISTORY {
+    /// The timestamp writes of the next pass, `None` once the query set is full.
+    pub fn writes(&mut self, kind: PassKind) -> Option<wgpu::ComputePassTimestampWrites<'_>> {
+        let i = self.pairs.len() as u32 * 2;
+        if i + 2 > QUERIES {
             return None;
         }
-        let i = self.next;
-        self.next += 2;
-        self.pairs.push((*self.used + i as u64, kind));
+        self.pairs.push(kind);
         Some(wgpu::ComputePassTimestampWrites {
-            query_set: self.set,
+            query_set: &self.set,
             beginning_of_pass_write_index: Some(i),
             end_of_pass_write_index: Some(i + 1),
         })
     }
 
-    /// Resolves this ensemble's timestamps into the history.
-    pub fn finish(self, enc: &mut wgpu::CommandEncoder) {
-        if self.next == 0 {
-            return;
+    /// Resolves the frame's timestamps into the resolve buffer; returns it and the bytes
+    /// written (for the frame's read-back copy).
+    pub fn finish(&self, enc: &mut wgpu::CommandEncoder) -> Option<(&wgpu::Buffer, u64)> {
+        let n = self.pairs.len() as u32 * 2;
+        if n == 0 {
+            return None;
         }
-        let n = self.next as u64;
-        enc.resolve_query_set(self.set, 0..self.next, self.resolve, 0);
-        enc.copy_buffer_to_buffer(self.resolve, 0, self.history, *self.used * 8, n * 8);
-        *self.used += n;
+        enc.resolve_query_set(&self.set, 0..n, &self.resolve, 0);
+        Some((&self.resolve, n as u64 * 8))
+    }
+
+    /// Milliseconds per pass kind from the frame's ticks (as read back).
+    pub fn times(&self, ticks: &[u64]) -> PassTimes {
+        let mut t = PassTimes::default();
+        for (k, kind) in self.pairs.iter().enumerate() {
+            let (Some(&a), Some(&b)) = (ticks.get(2 * k), ticks.get(2 * k + 1)) else { break };
+            let ms = b.saturating_sub(a) as f64 * self.period_ns * 1e-6;
+            match kind {
+                PassKind::Plan => t.plan += ms,
+                PassKind::Count => t.count += ms,
+                PassKind::Scan => t.scan += ms,
+                PassKind::Splat => t.splat += ms,
+                PassKind::Resolve => t.resolve += ms,
+            }
+        }
+        t
     }
 }

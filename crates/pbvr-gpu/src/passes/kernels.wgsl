@@ -34,6 +34,11 @@ fn particle_words(seed: u32, cell: u32, ensemble: u32, index: u32) -> vec4<u32> 
     return pcg4d(vec4<u32>(index, cell, ensemble, seed));
 }
 
+// hash.rs: piece_stream (a piece's ensemble word: ensemble + piece * 0x9E3779B9, wrapping).
+fn piece_stream(ensemble: u32, piece: u32) -> u32 {
+    return ensemble + piece * 0x9E3779B9u;
+}
+
 // hash.rs: unit (top 24 bits times 2^-24, exact).
 fn unit(x: u32) -> f32 {
     return f32(x >> 8u) * (1.0 / 16777216.0);

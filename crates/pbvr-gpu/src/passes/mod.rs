@@ -1,21 +1,176 @@
-//! The compute passes, one WGSL file beside the Rust that dispatches it:
-//! per-cell counts ([`count`]), prefix sum ([`scan`]), generate + reject +
-//! project + splat ([`splat`]), resolve ([`resolve`]), and the kernel probe
-//! ([`probe`]) that runs `kernels.wgsl` on given inputs for the golden test.
-//! Every pass shader is `kernels.wgsl` (the pbvr-kernels rules in WGSL)
-//! followed by the pass's own code.
+//! The compute passes, one WGSL file beside the Rust that dispatches it. Per view:
+//! the points' projection ([`project`]), the per-cell plan ([`plan`]: culling, bounds, the
+//! frustum decision) and the frustum split of the cells that need it ([`split`]). Per
+//! ensemble: per-entry counts ([`count`]), their prefix sum ([`scan`]), generate + reject +
+//! project + splat ([`splat`]), resolve into the running picture ([`resolve`]). Per frame:
+//! the picture as 8-bit RGBA for the read-back or a window's texture ([`present`]). And the
+//! kernel probe ([`probe`]) that runs `kernels.wgsl` on given inputs for the golden test.
+//!
+//! Every pass shader is `kernels.wgsl` (the pbvr-kernels rules in WGSL) followed by the
+//! pass's own code; the passes of a resident frame also take `frame.wgsl` (the uniforms
+//! and the counters' layout they share, [`FrameParams`], [`GroupParams`], [`BandParams`]).
 
 pub mod count;
+pub mod plan;
+pub mod present;
 pub mod probe;
+pub mod project;
 pub mod resolve;
 pub mod scan;
 pub mod splat;
+pub mod split;
 
 /// The pbvr-kernels rules in WGSL, prefixed to every pass.
 pub const KERNELS_WGSL: &str = include_str!("kernels.wgsl");
+/// The frame's shared uniforms and counters layout (frame.wgsl).
+pub(crate) const FRAME_WGSL: &str = include_str!("frame.wgsl");
+/// Helpers over the counters buffer (counters.wgsl).
+pub(crate) const COUNTERS_WGSL: &str = include_str!("counters.wgsl");
+/// Frustum tests, bounds and the split decision in f32 (clip.wgsl).
+pub(crate) const CLIP_WGSL: &str = include_str!("clip.wgsl");
 
 /// Threads per workgroup of the 256-wide passes.
 pub(crate) const WG: u32 = 256;
+
+/// Counter words (frame.wgsl): 64-bit candidates, accepted, drawn (lo, hi).
+pub const C_CAND: usize = 0;
+/// Accepted (lo, hi).
+pub const C_ACC: usize = 2;
+/// Drawn (lo, hi).
+pub const C_DRAWN: usize = 4;
+/// Σ ⌊expected⌋ (lo, hi).
+pub const C_EXP_FLOOR: usize = 6;
+/// Σ fraction of expected, in 2⁻¹⁶ (lo, hi).
+pub const C_EXP_FRAC: usize = 8;
+/// Cells sampled (split ones included).
+pub const C_SAMPLED: usize = 10;
+/// Cells culled (off screen, before the near plane, or outside the frustum).
+pub const C_CULLED: usize = 11;
+/// Cells crossing the near plane.
+pub const C_NEAR: usize = 12;
+/// Cells split against the frustum.
+pub const C_SPLIT: usize = 13;
+/// Pieces kept.
+pub const C_PIECES: usize = 14;
+/// Cells skipped for a zero bound.
+pub const C_SKIPPED: usize = 15;
+/// Overflow bits ([`OVER_PIECES`], [`OVER_CANDIDATES`], [`OVER_CELL`]).
+pub const C_OVERFLOW: usize = 16;
+/// Farthest projected depth (f32 bits).
+pub const C_ZFAR: usize = 17;
+/// First per-group word: 4 per group (split list length, pieces, entries).
+pub const C_GROUPS: usize = 32;
+/// Pieces over a group's capacity (some were not drawn).
+pub const OVER_PIECES: u32 = 1;
+/// A group's candidates of one ensemble reached 2³¹ (its splat was skipped).
+pub const OVER_CANDIDATES: u32 = 2;
+/// A cell or piece needs more candidates than one hash stream holds.
+pub const OVER_CELL: u32 = 4;
+
+/// Words of the counters buffer for `groups` dispatch groups.
+pub fn counter_words(groups: usize) -> usize {
+    C_GROUPS + 4 * groups
+}
+
+/// The frame's uniform (frame.wgsl `FrameParams`), written once per frame.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct FrameParams {
+    /// World (centred on the mesh) → homogeneous subpixel coordinates, column-major f32.
+    pub m: [f32; 16],
+    /// Subpixels across (W·l).
+    pub width: u32,
+    /// Subpixels down (H·l).
+    pub height: u32,
+    /// Subpixel level l.
+    pub level: u32,
+    /// 0 paper, 1 physical orthographic, 2 physical perspective.
+    pub density: u32,
+    /// Seed.
+    pub seed: u32,
+    /// First ensemble of the draw.
+    pub ensemble0: u32,
+    /// Last ensemble of the draw.
+    pub ensemble_last: u32,
+    /// Depth layers per subpixel (3D superimposing).
+    pub layers: u32,
+    /// Near plane depth.
+    pub z_near: f32,
+    /// Perspective: view axis x (subpixels).
+    pub cx: f32,
+    /// Perspective: view axis y.
+    pub cy: f32,
+    /// Perspective: a subpixel's side at depth 1.
+    pub c: f32,
+    /// Perspective: r/z at the image corners.
+    pub g_corner: f32,
+    /// Orthographic: a subpixel's area.
+    pub ortho_s2: f32,
+    /// Paper mode: p_max / V_grid.
+    pub per_volume: f32,
+    /// Opacity of one particle when compositing layers.
+    pub beta: f32,
+    /// Weight table: scalar of entry 0.
+    pub w_lo: f32,
+    /// Weight table: entries per unit scalar.
+    pub w_scale: f32,
+    /// Colour table: scalar of entry 0.
+    pub c_lo: f32,
+    /// Colour table: entries per unit scalar.
+    pub c_scale: f32,
+    /// Background, linear RGB (and 0).
+    pub background: [f32; 4],
+    /// 1 with depth enhancement.
+    pub depth_enhancement: u32,
+    /// 1 when the scalars are per cell.
+    pub cell_scalars: u32,
+    /// 1 for the key32 tier.
+    pub key32: u32,
+    /// Pixels across.
+    pub pix_width: u32,
+    /// Weight of a subpixel in the running picture (weight / l²).
+    pub norm: f32,
+    /// Scale of the running picture when presented.
+    pub scale: f32,
+    /// Points of the mesh.
+    pub n_points: u32,
+    /// Cells of the mesh.
+    pub n_cells: u32,
+}
+
+/// A dispatch group's uniform (frame.wgsl `GroupParams`).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct GroupParams {
+    /// Base cells (whole entries) of the group.
+    pub len: u32,
+    /// Room for pieces after them.
+    pub cap: u32,
+    /// Index of the group's counters.
+    pub slot: u32,
+    /// Most workgroups per dispatch dimension.
+    pub max_dim: u32,
+    /// First mesh cell of the group's per-cell slices.
+    pub c0: u32,
+    /// First base cell of the group.
+    pub start: u32,
+    /// Padding.
+    pub pad: [u32; 2],
+}
+
+/// A band's uniform (frame.wgsl `BandParams`).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct BandParams {
+    /// First subpixel row.
+    pub y0: u32,
+    /// One past the last subpixel row.
+    pub y1: u32,
+    /// First pixel row.
+    pub row0: u32,
+    /// Pixel rows.
+    pub rows: u32,
+}
 
 /// `kernels.wgsl` followed by `parts`, as one shader module.
 pub(crate) fn module(device: &wgpu::Device, label: &str, parts: &[&str]) -> wgpu::ShaderModule {
@@ -65,3 +220,72 @@ pub(crate) fn grid(groups: u32, max_dim: u32) -> (u32, u32) {
 
 /// A uniform buffer slot size (the binding offset alignment).
 pub(crate) const SLOT: u64 = 256;
+
+/// One entry point of a pass: its pipeline, bind groups made against it, dispatches.
+pub struct Kernel {
+    pipeline: wgpu::ComputePipeline,
+}
+
+impl Kernel {
+    /// The entry point `entry` of `module`.
+    pub(crate) fn new(device: &wgpu::Device, module: &wgpu::ShaderModule, entry: &str) -> Kernel {
+        Kernel { pipeline: pipeline(device, module, entry) }
+    }
+
+    /// A bind group of (binding, buffer slice) pairs.
+    pub fn bind(&self, device: &wgpu::Device, entries: &[(u32, wgpu::BufferBinding<'_>)]) -> wgpu::BindGroup {
+        let e: Vec<(u32, wgpu::BindingResource)> =
+            entries.iter().map(|(b, r)| (*b, wgpu::BindingResource::Buffer(r.clone()))).collect();
+        bind(device, &self.pipeline, &e)
+    }
+
+    /// A bind group of any resources.
+    pub fn bind_resources(
+        &self,
+        device: &wgpu::Device,
+        entries: &[(u32, wgpu::BindingResource<'_>)],
+    ) -> wgpu::BindGroup {
+        bind(device, &self.pipeline, entries)
+    }
+
+    /// Records `groups` workgroups (as a 2D grid of at most `max_dim` across).
+    pub fn dispatch(&self, pass: &mut wgpu::ComputePass<'_>, group: &wgpu::BindGroup, groups: u32, max_dim: u32) {
+        let (x, y) = grid(groups, max_dim);
+        if x == 0 {
+            return;
+        }
+        pass.set_pipeline(&self.pipeline);
+        pass.set_bind_group(0, group, &[]);
+        pass.dispatch_workgroups(x, y, 1);
+    }
+
+    /// Records an x × y workgroup grid.
+    pub fn dispatch_2d(&self, pass: &mut wgpu::ComputePass<'_>, group: &wgpu::BindGroup, x: u32, y: u32) {
+        if x == 0 || y == 0 {
+            return;
+        }
+        pass.set_pipeline(&self.pipeline);
+        pass.set_bind_group(0, group, &[]);
+        pass.dispatch_workgroups(x, y, 1);
+    }
+
+    /// Records a dispatch whose grid the device wrote at `offset` of `indirect`.
+    pub fn dispatch_indirect(
+        &self,
+        pass: &mut wgpu::ComputePass<'_>,
+        group: &wgpu::BindGroup,
+        indirect: &wgpu::Buffer,
+        offset: u64,
+    ) {
+        pass.set_pipeline(&self.pipeline);
+        pass.set_bind_group(0, group, &[]);
+        pass.dispatch_workgroups_indirect(indirect, offset);
+    }
+}
+
+/// The parts of a resident-frame pass shader: `frame.wgsl`, `counters.wgsl`, then `rest`.
+pub(crate) fn frame_parts<'a>(rest: &[&'a str]) -> Vec<&'a str> {
+    let mut v = vec![FRAME_WGSL, COUNTERS_WGSL];
+    v.extend_from_slice(rest);
+    v
+}

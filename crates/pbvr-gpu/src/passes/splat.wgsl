@@ -1,87 +1,131 @@
-// Generate + reject + project + splat (particle.rs: candidate): one thread per
-// candidate (ITEMS per thread), so one large cell is spread over many threads.
-// A thread finds its cell by binary search in the group's offsets (count.rs:
-// locate), then follows the rule in its order: hash -> fold -> scalar ->
-// (paper/orthographic) acceptance -> homogeneous position -> near-plane clip ->
-// subpixel -> (perspective) acceptance -> on-screen test -> key. The key
-// store (`store`, per tier) is prepended by the host. Only rows of the current
-// band [band_y0, band_y1) are stored (subpixel buffers larger than a binding).
-
-struct SplatParams {
-    seed: u32,
-    ensemble: u32,
-    width: u32,
-    height: u32,
-    band_y0: u32,
-    band_y1: u32,
-    // 0 paper, 1 physical orthographic, 2 physical perspective.
-    density: u32,
-    n_cells: u32,
-    z_near: f32,
-    cx: f32,
-    cy: f32,
-    c: f32,
-    w_lo: f32,
-    w_scale: f32,
-    z_lo: f32,
-    z_scale: f32,
-    c_lo: f32,
-    c_scale: f32,
-    stats_slot: u32,
-    // 1 when this band counts candidates and acceptances (the first band).
-    count_accepted: u32,
-}
+// Per ensemble and band: generate + reject + project + splat (particle.rs: candidate), one
+// thread per candidate (ITEMS per thread) over a dispatch group's entries, dispatched
+// indirectly from the group's total. A workgroup's 256 * ITEMS candidates are consecutive:
+// one thread finds the workgroup's first entry by binary search in the offsets, the
+// workgroup loads the next 1024 offsets into workgroup memory, and each candidate finds its
+// entry there (a global search only when the workgroup spans more entries). Then the rule
+// in its order: hash -> fold -> scalar -> (paper/orthographic) acceptance -> position ->
+// near clip -> subpixel -> (perspective) acceptance -> on-screen -> key. A whole entry's
+// vertices are the projected points of its cell, a piece's are in the plan buffer. The key
+// store (`store`, per tier and layer count) is appended by the host; only rows of the band
+// [y0, y1) are stored.
 
 const ITEMS: u32 = 4u;
+const PER_WG: u32 = 1024u;
 
-@group(0) @binding(0) var<uniform> p: SplatParams;
-@group(0) @binding(1) var<uniform> weight: array<vec4<f32>, 1024>;
-@group(0) @binding(2) var<storage, read> offsets: array<u32>;
-@group(0) @binding(3) var<storage, read> plan: array<vec4<u32>>;
-@group(0) @binding(4) var<storage, read> tets: array<vec4<u32>>;
-@group(0) @binding(5) var<storage, read> scal: array<vec4<f32>>;
-@group(0) @binding(6) var<storage, read> points: array<vec4<f32>>;
-@group(0) @binding(7) var<storage, read_write> stats: array<atomic<u32>>;
-// binding 8: the subpixel keys (prepended by the host, per tier).
+@group(0) @binding(0) var<uniform> fp: FrameParams;
+@group(0) @binding(1) var<uniform> gp: GroupParams;
+@group(0) @binding(2) var<uniform> bp: BandParams;
+// Weight table (TABLE_SIZE f32), then the colour table (TABLE_SIZE x 4 f32).
+@group(0) @binding(3) var<storage, read> tables: array<f32>;
+@group(0) @binding(4) var<storage, read> offsets: array<u32>;
+@group(0) @binding(5) var<storage, read> plan: array<vec4<u32>>;
+@group(0) @binding(6) var<storage, read> tets: array<vec4<u32>>;
+@group(0) @binding(7) var<storage, read> scal: array<f32>;
+@group(0) @binding(8) var<storage, read> hpoints: array<vec4<f32>>;
+@group(0) @binding(9) var<storage, read_write> counters: array<atomic<u32>>;
+// binding 10: the band's subpixel keys (the tier's store).
 
-var<workgroup> wg_stats: array<atomic<u32>, 3>;
-
-fn weight_at(i: u32) -> f32 {
-    return weight[i >> 2u][i & 3u];
-}
+var<workgroup> sh_off: array<u32, 1025>;
+var<workgroup> sh_first: u32;
+var<workgroup> sh_n: u32;
+// Candidates | accepted << 11 | drawn << 22 of the workgroup (each at most 1024).
+var<workgroup> wg_stats: atomic<u32>;
 
 // lut.rs: Table::eval of the weight table (a(s) in paper mode, tau(s) in physical mode).
 fn weight_eval(s: f32) -> f32 {
-    let co = table_coord(p.w_lo, p.w_scale, s);
-    let a = weight_at(co.i);
-    let b = weight_at(co.i + 1u);
+    let co = table_coord(fp.w_lo, fp.w_scale, s);
+    let a = tables[co.i];
+    let b = tables[co.i + 1u];
     return a + co.f * (b - a);
 }
 
+// A vertex of the candidate's tetrahedron: a projected point, or (PIECE bit) a piece's
+// vertex in the plan buffer.
 fn vertex(i: u32) -> vec4<f32> {
-    return points[i];
+    if ((i & PIECE) != 0u) {
+        return bitcast<vec4<f32>>(plan[i & ~PIECE]);
+    }
+    return hpoints[i];
 }
 
 @compute @workgroup_size(256)
 fn splat_main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nw: vec3<u32>,
               @builtin(local_invocation_index) lid: u32) {
-    let total = offsets[p.n_cells];
-    let base = (wid.x + wid.y * nw.x) * (256u * ITEMS);
+    let base = (wid.x + wid.y * nw.x) * PER_WG;
+    if (lid == 0u) {
+        let n = atomicLoad(&counters[group_word(gp, G_ENTRIES)]);
+        sh_n = n;
+        sh_first = locate(base, n);
+        atomicStore(&wg_stats, 0u);
+    }
+    let n = workgroupUniformLoad(&sh_n);
+    let first = workgroupUniformLoad(&sh_first);
+    for (var k = lid; k <= PER_WG; k += 256u) {
+        let at = first + k;
+        var o = 0xffffffffu;
+        if (at <= n) {
+            o = offsets[at];
+        }
+        sh_off[k] = o;
+    }
+    workgroupBarrier();
+    let total = offsets[n];
+    let last = sh_off[PER_WG];
+    let e = current_ensemble();
     var n_cand = 0u;
     var n_acc = 0u;
     var n_drawn = 0u;
-    let f = Frame(p.seed, p.ensemble, p.width, p.height, p.z_near, p.density, p.cx, p.cy, p.c);
-    let band_lo = p.band_y0 * p.width;
-    let band_hi = p.band_y1 * p.width;
+    let band_lo = bp.y0 * fp.width;
+    let band_hi = bp.y1 * fp.width;
+    let geom = 2u * (gp.len + gp.cap);
     for (var it = 0u; it < ITEMS; it++) {
         let j = base + it * 256u + lid;
         if (j >= total) {
             break;
         }
         n_cand += 1u;
-        let i = locate(j, p.n_cells);
-        let pl = plan[i];
-        let o = candidate(f, pl.x, scal[i], bitcast<f32>(pl.y), tets[i], j - offsets[i]);
+        var i = 0u;
+        var start = 0u;
+        if (j < last) {
+            // The largest m with sh_off[m] <= j (sh_off[0] <= base <= j).
+            var lo = 0u;
+            var hi = PER_WG - 1u;
+            while (lo < hi) {
+                let mid = (lo + hi + 1u) / 2u;
+                if (sh_off[mid] <= j) {
+                    lo = mid;
+                } else {
+                    hi = mid - 1u;
+                }
+            }
+            i = first + lo;
+            start = sh_off[lo];
+        } else {
+            i = locate(j, n);
+            start = offsets[i];
+        }
+        let a = plan[2u * i];
+        var stream = e;
+        if (a.w != 0u) {
+            stream = piece_stream(e, a.w);
+        }
+        var t: vec4<u32>;
+        var sv: vec4<f32>;
+        if ((a.x & PIECE) != 0u) {
+            let g = geom + 5u * (a.x & ~PIECE);
+            t = vec4<u32>(g, g + 1u, g + 2u, g + 3u) | vec4<u32>(PIECE);
+            sv = bitcast<vec4<f32>>(plan[g + 4u]);
+        } else {
+            t = tets[a.x - gp.c0];
+            if (fp.cell_scalars == 1u) {
+                sv = vec4<f32>(scal[a.x - gp.c0]);
+            } else {
+                sv = vec4<f32>(scal[t.x], scal[t.y], scal[t.z], scal[t.w]);
+            }
+        }
+        let f = Frame(fp.seed, stream, fp.width, fp.height, fp.z_near, fp.density, fp.cx, fp.cy, fp.c);
+        let o = candidate(f, a.y, sv, bitcast<f32>(a.z), t, j - start);
         if (o.kind == 0u) {
             continue;
         }
@@ -91,16 +135,16 @@ fn splat_main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nw
             store(o.index - band_lo, o.depth, o.scalar);
         }
     }
-    if (p.count_accepted == 1u) {
-        atomicAdd(&wg_stats[0], n_cand);
-        atomicAdd(&wg_stats[1], n_acc);
+    if (bp.y0 != 0u) {
+        n_cand = 0u;
+        n_acc = 0u;
     }
-    atomicAdd(&wg_stats[2], n_drawn);
+    atomicAdd(&wg_stats, n_cand | (n_acc << 11u) | (n_drawn << 22u));
     workgroupBarrier();
     if (lid == 0u) {
-        let slot = p.stats_slot * 3u;
-        atomicAdd(&stats[slot], atomicLoad(&wg_stats[0]));
-        atomicAdd(&stats[slot + 1u], atomicLoad(&wg_stats[1]));
-        atomicAdd(&stats[slot + 2u], atomicLoad(&wg_stats[2]));
+        let s = atomicLoad(&wg_stats);
+        add64(C_CAND, s & 0x7ffu);
+        add64(C_ACC, (s >> 11u) & 0x7ffu);
+        add64(C_DRAWN, s >> 22u);
     }
 }
