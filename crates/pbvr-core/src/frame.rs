@@ -202,6 +202,24 @@ impl<B: Backend> Frame<B> {
         scene: &Scene,
         control: Control<'_>,
         draw: Option<Draw>,
+        mut out: Output<'_>,
+    ) -> Result<RenderStats> {
+        let again = match &mut out {
+            Output::Host(acc) => Output::Host(acc),
+            Output::Resident => Output::Resident,
+        };
+        match self.draw_once(mesh, scene, control, draw.clone(), again) {
+            Err(e) if self.backend.fall_back(&e) => self.draw_once(mesh, scene, control, draw, out),
+            r => r,
+        }
+    }
+
+    fn draw_once(
+        &mut self,
+        mesh: &Mesh,
+        scene: &Scene,
+        control: Control<'_>,
+        draw: Option<Draw>,
         out: Output<'_>,
     ) -> Result<RenderStats> {
         let t0 = Instant::now();

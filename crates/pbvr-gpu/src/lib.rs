@@ -8,6 +8,7 @@
 //! from the device. docs/gpu.md has the tiers, the limits and what differs from
 //! the CPU and why.
 //!
+//! - [`auto`]: `--backend auto`, the GPU until it refuses a frame, then the CPU;
 //! - [`device_caps`]: adapter, backend, limits and the key tier ([`Tier`]);
 //! - [`passes`]: one WGSL file per pass beside the Rust that dispatches it (projection, plan,
 //!   split, counts, prefix sum, generate + splat, resolve, present) and the kernel probe;
@@ -19,6 +20,7 @@
 
 #![deny(missing_docs)]
 
+pub mod auto;
 pub mod device_caps;
 pub mod error;
 pub mod frame;
@@ -27,6 +29,7 @@ pub mod pool;
 pub mod resident;
 pub mod timing;
 
+pub use auto::AutoBackend;
 pub use device_caps::{DeviceCaps, Gpu, GpuOptions, Tier};
 pub use error::{GpuError, Result};
 pub use frame::{GpuBackend, GpuStats};

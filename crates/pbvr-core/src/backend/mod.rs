@@ -116,6 +116,9 @@ pub struct DeviceCounters {
     pub readback_bytes: u64,
     /// Host milliseconds in the draw, waits excluded.
     pub host_ms: f64,
+    /// Host milliseconds waiting for the device: the frame's one read-back (the device
+    /// finishing its work, the copy and the map), 0 where nothing is read back.
+    pub wait_ms: f64,
 }
 
 impl std::ops::AddAssign for DeviceCounters {
@@ -125,6 +128,7 @@ impl std::ops::AddAssign for DeviceCounters {
         self.upload_bytes += o.upload_bytes;
         self.readback_bytes += o.readback_bytes;
         self.host_ms += o.host_ms;
+        self.wait_ms += o.wait_ms;
     }
 }
 
@@ -208,6 +212,14 @@ pub trait Backend: Send {
     /// The backend as `Any`, for a front end that uses what only one backend has (a window
     /// showing the GPU's resident picture as a texture).
     fn as_any_mut(&mut self) -> &mut dyn std::any::Any;
+
+    /// After `error` from [`Backend::draw`]: whether the backend switched to another device
+    /// that can draw the frame (`--backend auto` after a GPU refusal); the frame loop then
+    /// prepares the frame again and draws it once more. False by default.
+    fn fall_back(&mut self, error: &crate::Error) -> bool {
+        let _ = error;
+        false
+    }
 }
 
 impl<B: Backend + ?Sized> Backend for Box<B> {
@@ -233,5 +245,9 @@ impl<B: Backend + ?Sized> Backend for Box<B> {
 
     fn as_any_mut(&mut self) -> &mut dyn std::any::Any {
         (**self).as_any_mut()
+    }
+
+    fn fall_back(&mut self, error: &crate::Error) -> bool {
+        (**self).fall_back(error)
     }
 }
