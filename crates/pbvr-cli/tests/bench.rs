@@ -27,6 +27,13 @@ fn bench_json_has_every_key() {
         }
     }
     assert_eq!(v["stages_ms"]["readback"]["median"], 0.0);
+    // The device counters: zeros on the CPU but the host time, which is the whole draw.
+    for k in ["submits", "host_waits", "upload_bytes", "readback_bytes"] {
+        for s in ["median", "min", "max"] {
+            assert_eq!(v[k][s], 0.0, "{k}.{s} on the CPU");
+        }
+    }
+    assert!(v["host_ms"]["median"].as_f64().unwrap() > 0.0, "host_ms on the CPU");
     for k in ["candidates_per_s", "drawn_per_s", "peak_rss_bytes"] {
         assert!(v[k].as_f64().unwrap() > 0.0, "{k}");
     }
@@ -121,4 +128,55 @@ fn inside_benchmark_scenes_render() {
         }
     }
     std::fs::remove_dir_all(&tmp).ok();
+}
+
+/// `pbvr bench --backend gpu` (lavapipe here): per frame one submission and one wait, uploads of
+/// a few parameters once the mesh is resident, and a read-back of the 8-bit picture plus the
+/// counters, in both modes at 4 ensembles (`--ensembles` honoured: the settings say 4 and the
+/// frame draws 4 ensembles in that one submission).
+#[test]
+fn gpu_bench_counts_one_submission_and_one_wait_per_frame() {
+    let scene = format!("{SCENES}/rfa_small.json");
+    let (w, h) = (300u64, 200u64);
+    for (mode, extra) in [("paper", &["--particles", "400000"][..]), ("physical", &[][..])] {
+        let mut args = vec![
+            "bench",
+            &scene,
+            "--backend",
+            "gpu",
+            "--mode",
+            mode,
+            "--ensembles",
+            "4",
+            "--frames",
+            "3",
+            "--warmup",
+            "1",
+            "--size",
+            "300x200",
+            "--no-roofline",
+            "--json",
+        ];
+        args.extend_from_slice(extra);
+        let o = pbvr(&args);
+        assert!(o.status.success(), "{mode}: {}", String::from_utf8_lossy(&o.stderr));
+        let v: serde_json::Value = serde_json::from_str(String::from_utf8(o.stdout).unwrap().trim()).unwrap();
+        assert_eq!(v["settings"]["backend"], "gpu");
+        assert_eq!(v["settings"]["ensembles"], 4, "{mode}: --ensembles");
+        let max = |k: &str| v[k]["max"].as_f64().unwrap_or_else(|| panic!("{mode}: {k}.max missing: {v}"));
+        assert!(
+            max("submits") <= 2.0 && v["submits"]["min"].as_f64().unwrap() >= 1.0,
+            "{mode}: submits {}",
+            v["submits"]
+        );
+        assert!(max("host_waits") <= 1.0, "{mode}: host_waits {}", v["host_waits"]);
+        assert!(max("upload_bytes") <= 64.0 * 1024.0, "{mode}: upload_bytes {}", v["upload_bytes"]);
+        let readback = max("readback_bytes");
+        assert!(
+            readback >= (w * h * 4) as f64 && readback <= (w * h * 4 + 4096) as f64,
+            "{mode}: readback_bytes {readback}"
+        );
+        assert!(v["stages_ms"]["readback"]["median"].as_f64().unwrap() > 0.0, "{mode}: the wait is timed");
+        assert!(v["particles_per_frame"]["drawn"].as_f64().unwrap() > 0.0, "{mode}: nothing drawn");
+    }
 }

@@ -940,6 +940,7 @@ impl GpuBackend {
             st.plan = Some(pbvr_core::backend::DevicePlan { stats: counted.plan, expected_total: counted.expected });
             fill_times(&mut st, times, ms(t0) - wait_ms);
             st.device.host_ms = ms(t0) - wait_ms;
+            st.device.wait_ms = wait_ms;
             self.last_stats = Some(GpuStats {
                 sample: counted.sample,
                 upload_ms: 0.0,

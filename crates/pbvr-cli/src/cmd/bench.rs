@@ -180,9 +180,13 @@ fn measure(a: &Args, scene: &Scene, mesh: &pbvr_core::Mesh, kind: SplatKind, loa
             "count_prefix": stat(&col(|r| r.stages_ms.count_prefix)),
             "generate_splat": stat(&gen),
             "resolve": stat(&col(|r| r.stages_ms.resolve)),
-            "readback": {"median": 0.0, "min": 0.0, "max": 0.0},
+            "readback": stat(&col(|r| r.device.wait_ms)),
         },
-        "readback_note": "CPU backend: the buffer is already in host memory, readback is 0 (n.a.)",
+        "submits": stat(&col(|r| r.device.submits as f64)),
+        "host_waits": stat(&col(|r| r.device.host_waits as f64)),
+        "upload_bytes": stat(&col(|r| r.device.upload_bytes as f64)),
+        "readback_bytes": stat(&col(|r| r.device.readback_bytes as f64)),
+        "host_ms": stat(&col(|r| r.device.host_ms)),
         "candidates_per_s": candidates_per_s,
         "accepted_per_s": per_s(accepted, frame_med),
         "drawn_per_s": per_s(drawn, frame_med),
@@ -232,7 +236,15 @@ fn print_summary(v: &Value) {
     }
     let fr = &v["frame_ms"];
     println!("  {:<14} {:>8.2} {:>8.2} {:>8.2}", "frame", f(&fr["median"]), f(&fr["min"]), f(&fr["max"]));
-    println!("  (readback: n.a. on the CPU backend, reported as 0)");
+    let d = |k: &str| f(&v[k]["median"]);
+    println!(
+        "  device, per frame (medians): {} submits, {} host waits, {:.1} KiB up, {:.1} KiB read back, host {:.2} ms",
+        d("submits"),
+        d("host_waits"),
+        d("upload_bytes") / 1024.0,
+        d("readback_bytes") / 1024.0,
+        d("host_ms")
+    );
     let pf = &v["particles_per_frame"];
     println!(
         "particles/frame: {:.0} candidates, {:.0} accepted, {:.0} drawn; {:.1} M candidates/s, {:.2} M drawn/s",
