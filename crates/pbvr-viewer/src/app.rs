@@ -89,6 +89,10 @@ struct Scripted {
 pub struct ViewerApp {
     session: Session,
     texture: Option<egui::TextureHandle>,
+    /// The window's wgpu renderer, when the session is resident: the GPU's texture is
+    /// registered with it (and its id and size kept) instead of uploading pixels.
+    native: Option<egui_wgpu::RenderState>,
+    native_texture: Option<(egui::TextureId, (u32, u32))>,
     last_start: Option<Instant>,
     /// Milliseconds of the last frame that are not the frame's work (screenshots in scripted
     /// mode), left out of the measured time.
@@ -248,7 +252,9 @@ pub fn run_window(start: Start) -> Result<()> {
             session.max_ensembles = max_ensembles;
             let loader = (!rest.is_empty()).then(|| Loader::spawn(rest, cc.egui_ctx.clone()));
             cc.egui_ctx.send_viewport_cmd(egui::ViewportCommand::Title(title));
-            Ok(Box::new(ViewerApp::new(session, scripted, loader, f)))
+            let mut app = ViewerApp::new(session, scripted, loader, f);
+            app.show_resident(cc.wgpu_render_state.as_ref());
+            Ok(Box::new(app))
         }),
     )
     .map_err(|e| anyhow!("{}", window_error(&e.to_string())))?;
@@ -295,6 +301,8 @@ impl ViewerApp {
         ViewerApp {
             session,
             texture: None,
+            native: None,
+            native_texture: None,
             last_start: None,
             excluded_ms: 0.0,
             last_ms: 0.0,
@@ -362,8 +370,8 @@ impl ViewerApp {
     }
 
     /// Saves the shown picture to `path` (the picture as rendered, not the window).
-    fn screenshot(&self, path: &Path) -> Result<()> {
-        self.session.picture().save_png(path).map_err(|e| anyhow!("screenshot {}: {e}", path.display()))
+    fn screenshot(&mut self, path: &Path) -> Result<()> {
+        self.session.read_picture()?.save_png(path).map_err(|e| anyhow!("screenshot {}: {e}", path.display()))
     }
 
     /// Writes the scene that reproduces the shown picture with `pbvr render`.
@@ -376,8 +384,10 @@ impl ViewerApp {
     fn script_frame(&mut self, ctx: &egui::Context, measured_ms: Option<f64>) -> Option<bool> {
         let sc = self.scripted.as_mut()?;
         let backend = self.session.backend_name();
+        let resident = self.session.resident();
         if let (Some((n, info)), Some(ms)) = (sc.pending.take(), measured_ms) {
             if let Some(log) = &mut sc.log {
+                let device = info.stats.as_ref().map(|s| s.device).unwrap_or_default();
                 let line = serde_json::json!({
                     "frame": n,
                     "ms": ms,
@@ -388,6 +398,12 @@ impl ViewerApp {
                     "ensembles": info.ensembles,
                     "rest": info.rest,
                     "backend": backend,
+                    "resident": resident,
+                    "submits": device.submits,
+                    "host_waits": device.host_waits,
+                    "upload_bytes": device.upload_bytes,
+                    "readback_bytes": device.readback_bytes,
+                    "host_ms": device.host_ms,
                 });
                 let _ = writeln!(log, "{line}");
             }
@@ -452,7 +468,43 @@ impl ViewerApp {
         }
     }
 
+    /// Shows the GPU's resident frames in the window (registers its texture with the window's
+    /// renderer); no-op unless the backend is the GPU's on the window's device.
+    fn show_resident(&mut self, rs: Option<&egui_wgpu::RenderState>) {
+        if let Some(rs) = rs {
+            if self.session.set_resident(true) {
+                self.native = Some(rs.clone());
+            }
+        }
+    }
+
+    /// The id of the picture's texture in the window, if any.
+    fn texture_id(&self) -> Option<egui::TextureId> {
+        match (&self.native, &self.native_texture, &self.texture) {
+            (Some(_), Some((id, _)), _) => Some(*id),
+            (None, _, Some(t)) => Some(t.id()),
+            _ => None,
+        }
+    }
+
     fn upload(&mut self, ctx: &egui::Context) {
+        if let Some(rs) = self.native.clone() {
+            // Resident: the texture is the device's; register it again only when remade.
+            let known = self.native_texture;
+            if let Some((view, size)) = self.session.texture() {
+                let mut r = rs.renderer.write();
+                let filter = eframe::wgpu::FilterMode::Linear;
+                self.native_texture = match known {
+                    Some((id, s)) if s == size => Some((id, s)),
+                    Some((id, _)) => {
+                        r.update_egui_texture_from_wgpu_texture(&rs.device, view, filter, id);
+                        Some((id, size))
+                    }
+                    None => Some((r.register_native_texture(&rs.device, view, filter), size)),
+                };
+            }
+            return;
+        }
         let pic = self.session.picture();
         let image = egui::ColorImage::from_rgb([pic.width as usize, pic.height as usize], &pic.to_rgb8());
         match &mut self.texture {
@@ -468,9 +520,9 @@ impl ViewerApp {
         let fit = (avail.x / pw).min(avail.y / ph).max(0.01);
         let size = Vec2::new(pw * fit, ph * fit);
         let (rect, resp) = ui.allocate_exact_size(size, Sense::click_and_drag());
-        if let Some(t) = &self.texture {
+        if let Some(id) = self.texture_id() {
             let uv = Rect::from_min_max(Pos2::ZERO, Pos2::new(1.0, 1.0));
-            ui.painter().image(t.id(), rect, uv, Color32::WHITE);
+            ui.painter().image(id, rect, uv, Color32::WHITE);
         }
         let cam = self.session.scene.camera;
         let d = resp.drag_delta();

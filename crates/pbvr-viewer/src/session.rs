@@ -10,11 +10,18 @@
 //! the count, so the noise falls as 1/√n. Any interaction restarts from the
 //! budgeted image. [`Session::rest_scene`] is the scene whose `pbvr render`
 //! gives the shown picture.
+//!
+//! On the GPU backend a window makes the session resident ([`Session::set_resident`]):
+//! each frame stays on the device (`Output::Resident`), presented into the backend's
+//! texture that the window samples, with no wait and no read-back; the host copy of the
+//! picture is read only when asked for ([`Session::read_picture`]: screenshots, saved
+//! scenes' checks).
 
 use crate::controller::{Controller, Knobs, Limits, Measurement};
 use anyhow::{bail, Context, Result};
-use pbvr_core::backend::Backend;
+use pbvr_core::backend::{Backend, Draw, Output};
 use pbvr_core::{Control, Frame, Mesh, Mode, Picture, RenderStats, Scene};
+use pbvr_gpu::GpuBackend;
 use std::path::PathBuf;
 use std::sync::Arc;
 
@@ -69,6 +76,10 @@ pub struct Session {
     dirty: bool,
     /// Candidates and subpixels of the last budgeted frame, waiting for its measured time.
     pending: Option<(f64, f64)>,
+    /// Frames stay with the backend (a window shows the GPU's texture).
+    resident: bool,
+    /// The host copy `shown` is older than the resident picture.
+    stale: bool,
 }
 
 /// The start knobs: at most 1 M particles and level 2, so the first frame is quick.
@@ -116,7 +127,35 @@ impl Session {
             knobs,
             dirty: true,
             pending: None,
+            resident: false,
+            stale: false,
         })
+    }
+
+    /// Keeps each frame on the device when the backend is the GPU's (a window then shows
+    /// [`Session::texture`]); returns whether the session is resident now. Other backends
+    /// stay as they are (the picture in host memory).
+    pub fn set_resident(&mut self, on: bool) -> bool {
+        let gpu = self.frame.backend_mut().as_any_mut().downcast_mut::<GpuBackend>().is_some();
+        self.resident = on && gpu;
+        self.dirty = true;
+        self.resident
+    }
+
+    /// Whether frames stay on the device.
+    pub fn resident(&self) -> bool {
+        self.resident
+    }
+
+    /// The texture the resident frames are presented into and its size (the last frame's),
+    /// when the session is resident and has drawn.
+    pub fn texture(&mut self) -> Option<(&eframe::wgpu::TextureView, (u32, u32))> {
+        if !self.resident {
+            return None;
+        }
+        let size = (self.shown.width, self.shown.height);
+        let gpu = self.frame.backend_mut().as_any_mut().downcast_mut::<GpuBackend>()?;
+        Some((gpu.texture(size.0, size.1).0, size))
     }
 
     /// The mesh shown now.
@@ -155,9 +194,52 @@ impl Session {
         Ok(())
     }
 
-    /// The shown picture (the accumulated sum over the ensemble count).
+    /// The shown picture (the accumulated sum over the ensemble count) as last copied to the
+    /// host: on a resident session only what [`Session::read_picture`] last read.
     pub fn picture(&self) -> &Picture {
         &self.shown
+    }
+
+    /// The shown picture, read back from the device first when the session is resident
+    /// (one read-back of the 8-bit picture).
+    pub fn read_picture(&mut self) -> Result<&Picture> {
+        if self.resident && self.stale {
+            let scale = 1.0 / self.ensembles.max(1) as f32;
+            self.frame.backend_mut().read_picture(scale, &mut self.shown.pixels).context("reading the picture back")?;
+            self.stale = false;
+        }
+        Ok(&self.shown)
+    }
+
+    /// Draws `draw` of `s` (None: the budgeted frame anew) into the running picture: on the
+    /// device when resident (presented into the texture at 1/`ensembles` after the draw),
+    /// else into the host sum.
+    fn draw(&mut self, mesh: &Mesh, s: &Scene, draw: Option<Draw>, ensembles: u32) -> Result<RenderStats> {
+        let (w, h) = (s.camera.width, s.camera.height);
+        if !self.resident {
+            let stats = match draw {
+                None => self.frame.render_into(mesh, s, Control::default(), &mut self.sum)?,
+                Some(d) => self.frame.draw(mesh, s, Control::default(), Some(d), Output::Host(&mut self.sum.pixels))?,
+            };
+            let inv = 1.0 / ensembles as f32;
+            self.shown.clone_from(&self.sum);
+            if ensembles > 1 {
+                for p in &mut self.shown.pixels {
+                    *p = p.map(|c| c * inv);
+                }
+            }
+            return Ok(stats);
+        }
+        if let Some(gpu) = self.frame.backend_mut().as_any_mut().downcast_mut::<GpuBackend>() {
+            gpu.texture(w, h);
+            gpu.set_texture_scale(1.0 / ensembles as f32);
+        }
+        let stats = self.frame.draw(mesh, s, Control::default(), draw, Output::Resident)?;
+        if self.shown.width != w || self.shown.height != h {
+            self.shown = Picture::filled(w, h, [0.0; 3]);
+        }
+        self.stale = true;
+        Ok(stats)
     }
 
     /// Ensembles accumulated in the shown picture.
@@ -225,7 +307,7 @@ impl Session {
         if moving || self.dirty || self.ensembles == 0 {
             let k = self.controller.knobs();
             let s = self.frame_scene(k);
-            let stats = self.frame.render_into(&mesh, &s, Control::default(), &mut self.sum)?;
+            let stats = self.draw(&mesh, &s, None, 1)?;
             self.knobs = k;
             self.ensembles = 1;
             self.dirty = false;
@@ -234,7 +316,6 @@ impl Session {
             } else {
                 None
             };
-            self.shown.clone_from(&self.sum);
             return Ok(StepInfo { drew: true, knobs: k, ensembles: 1, rest: !moving, stats: Some(stats) });
         }
         self.pending = None;
@@ -242,13 +323,17 @@ impl Session {
             return Ok(StepInfo { drew: false, knobs: self.knobs, ensembles: self.ensembles, rest: true, stats: None });
         }
         let s = self.frame_scene(self.knobs);
-        let stats = self.frame.accumulate_into(&mesh, &s, self.ensembles, 1.0, Control::default(), &mut self.sum)?;
-        self.ensembles += 1;
-        let inv = 1.0 / self.ensembles as f32;
-        self.shown.clone_from(&self.sum);
-        for p in &mut self.shown.pixels {
-            *p = p.map(|c| c * inv);
+        if !self.resident && (self.sum.width != s.camera.width || self.sum.height != s.camera.height) {
+            bail!(
+                "the accumulated picture is {}x{}, the frame {}x{}",
+                self.sum.width,
+                self.sum.height,
+                s.camera.width,
+                s.camera.height
+            );
         }
+        let stats = self.draw(&mesh, &s, Some(Draw::add(self.ensembles, 1.0)), self.ensembles + 1)?;
+        self.ensembles += 1;
         Ok(StepInfo { drew: true, knobs: self.knobs, ensembles: self.ensembles, rest: true, stats: Some(stats) })
     }
 
@@ -259,7 +344,15 @@ impl Session {
         if self.ensembles == 1 && !self.dirty {
             let mesh = Arc::clone(&self.volumes[self.current].mesh);
             let s = self.frame_scene(self.knobs);
-            if self.frame.recolor_into(&mesh, &s, &mut self.sum).is_ok() {
+            if self.resident {
+                if let Some(gpu) = self.frame.backend_mut().as_any_mut().downcast_mut::<GpuBackend>() {
+                    gpu.set_texture_scale(1.0);
+                }
+                if self.frame.recolor(&mesh, &s, Output::Resident).is_ok() {
+                    self.stale = true;
+                    return true;
+                }
+            } else if self.frame.recolor_into(&mesh, &s, &mut self.sum).is_ok() {
                 self.shown.clone_from(&self.sum);
                 return true;
             }
