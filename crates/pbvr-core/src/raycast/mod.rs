@@ -1,9 +1,14 @@
-//! The exact reference renderer: one ray through each pixel centre, walked
-//! from tetrahedron to tetrahedron through shared faces, entering the mesh at
-//! boundary faces found with a BVH (so non-convex meshes and holes are exact:
-//! a ray may leave and re-enter), with the emission–absorption integral of
-//! docs/scene.md evaluated per piece on which colour and opacity are linear
-//! (`integrate`). Parallel over image rows with rayon.
+//! The exact reference renderer: one ray through each pixel centre, from the
+//! eye (t = 0, docs/scene.md) on, walked from tetrahedron to tetrahedron through
+//! shared faces, with the emission–absorption integral of docs/scene.md
+//! evaluated per piece on which colour and opacity are linear (`integrate`).
+//! Rays start anywhere ([`start`]): at boundary faces found with a BVH when the
+//! eye is outside the mesh (so non-convex meshes and holes are exact: a ray may
+//! leave and re-enter), in the tetrahedron holding the eye (located once per
+//! frame, ties broken per ray by its direction) when a perspective eye is
+//! inside it, and from where the ray's line enters the mesh behind the eye
+//! (composited from t = 0) when an orthographic image plane cuts it. Parallel
+//! over image rows with rayon.
 //!
 //! Robustness: every face and edge test is the sign of the triple product
 //! d·(a′ × b′) of the ray direction with two origin-relative vertices, which is
@@ -12,23 +17,25 @@
 //! on whether the ray crosses it, and rays through edges or vertices neither
 //! leak nor loop (a per-ray step cap counts any failure).
 //!
-//! Camera inside the mesh: as the reference script
-//! (`shared/datasets/make/render_scene_vtk.py`), when the camera lies inside the
-//! mesh's bounding box only the tetrahedra entirely beyond the plane normal to
-//! the view direction at `near_cut` × the camera–focal distance are drawn, and
-//! rays start at front-facing boundary faces.
+//! [`Options::near_cut`] (off by default) keeps the old emulation of the VTK
+//! reference script (`shared/datasets/make/render_scene_vtk.py`), whose ray
+//! caster cannot start inside a mesh: with the camera inside the mesh's
+//! bounding box only the tetrahedra entirely beyond a plane are drawn.
 
 mod bvh;
 mod integrate;
+mod start;
 mod topology;
 
 use crate::error::{Error, Result};
 use crate::mesh::{Location, Mesh};
 use crate::picture::Picture;
+use crate::scene::camera::Projection;
 use crate::scene::Scene;
 use glam::DVec3;
 use integrate::{Accum, Table};
 use rayon::prelude::*;
+use start::{EyeStar, Start};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
 use topology::{Topology, BOUNDARY, FACES};
@@ -48,7 +55,9 @@ const REENTRY_SLACK: f64 = 1e-9;
 #[derive(Clone, Debug)]
 pub struct Options {
     /// Near cut, as a fraction of the camera–focal distance, used when the
-    /// camera is inside the mesh bounds (0: never cut). 0.35 as the reference script.
+    /// camera is inside the mesh bounds: only the tetrahedra wholly beyond the plane normal to
+    /// the view direction there are drawn, as the VTK reference script does (0.35 there).
+    /// 0 (the default): never cut; rays start at the eye wherever it is.
     pub near_cut: f64,
     /// Most tetrahedra one ray may visit before it is counted as failed.
     pub step_cap: usize,
@@ -56,7 +65,7 @@ pub struct Options {
 
 impl Default for Options {
     fn default() -> Self {
-        Options { near_cut: 0.35, step_cap: 200_000 }
+        Options { near_cut: 0.0, step_cap: 200_000 }
     }
 }
 
@@ -69,8 +78,17 @@ pub struct RaycastStats {
     pub height: u32,
     /// Tetrahedra drawn (after a near cut).
     pub tetrahedra: usize,
-    /// Tetrahedra dropped by the near cut (camera inside the bounds).
+    /// Tetrahedra dropped by the near cut ([`Options::near_cut`], off by default).
     pub near_cut_dropped: usize,
+    /// Tetrahedra holding a perspective eye (0 when it lies outside the mesh, or for an
+    /// orthographic camera).
+    pub eye_cells: usize,
+    /// Rays that started inside the mesh, in a tetrahedron holding the eye (perspective).
+    pub rays_from_eye: u64,
+    /// Orthographic rays walked from behind the image plane (it cuts the mesh's box).
+    pub rays_from_behind: u64,
+    /// Tetrahedra visited behind the eye by those rays (walked, not composited).
+    pub steps_behind: u64,
     /// Boundary triangles in the BVH.
     pub boundary_faces: usize,
     /// Faces shared by more than two tetrahedra.
@@ -104,6 +122,9 @@ pub struct RaycastStats {
 impl RaycastStats {
     fn add(&mut self, o: &RaycastStats) {
         self.rays_hit += o.rays_hit;
+        self.rays_from_eye += o.rays_from_eye;
+        self.rays_from_behind += o.rays_from_behind;
+        self.steps_behind += o.steps_behind;
         self.entries += o.entries;
         self.steps += o.steps;
         self.pieces += o.pieces;
@@ -195,6 +216,31 @@ pub fn render_with(
     } else {
         Vec::new()
     };
+    // Where the rays start (module `start`).
+    let start = if active.is_some() {
+        Start::Boundary
+    } else {
+        match cam.projection {
+            Projection::Perspective { .. } if inside => {
+                let star = EyeStar::locate(mesh, cam.position, |_| true);
+                stats.eye_cells = star.cells.len();
+                if star.cells.is_empty() {
+                    Start::Boundary
+                } else {
+                    Start::Eye(star)
+                }
+            }
+            Projection::Perspective { .. } => Start::Boundary,
+            Projection::Orthographic { .. } => {
+                let f = cam.frame().forward;
+                if b.corners().iter().any(|&c| (DVec3::from(c) - cam.position).dot(f) < 0.0) {
+                    Start::Behind
+                } else {
+                    Start::Boundary
+                }
+            }
+        }
+    };
     let tracer = Tracer {
         mesh,
         values: &field.values,
@@ -204,6 +250,7 @@ pub fn render_with(
         bvh: &bvh,
         table: Table::new(&scene.transfer_function),
         step_cap: opts.step_cap,
+        start: &start,
     };
     stats.prepare_s = t0.elapsed().as_secs_f64();
 
@@ -262,7 +309,11 @@ struct Tracer<'a> {
     bvh: &'a bvh::Bvh,
     table: Table,
     step_cap: usize,
+    start: &'a Start,
 }
+
+/// `k_in` of a walk that starts inside a tetrahedron (no entry face).
+const NO_FACE: usize = 4;
 
 /// d · (a × b): the side of edge a→b the ray passes (origin-relative points);
 /// exactly antisymmetric in a and b.
@@ -289,15 +340,46 @@ impl Tracer<'_> {
 
     fn trace(&self, o: DVec3, d: DVec3, sc: &mut Scratch, st: &mut RaycastStats) -> Accum {
         let mut acc = Accum::default();
-        let mut t_done = 0.0;
-        let mut steps = 0usize;
+        let (mut steps, mut hit) = (0usize, false);
         sc.entered.clear();
+        // Where compositing starts; an orthographic ray cut by the image plane is walked from
+        // its line's first entry, however far behind the eye.
+        let mut t_done = match self.start {
+            Start::Behind => {
+                st.rays_from_behind += 1;
+                f64::NEG_INFINITY
+            }
+            _ => 0.0,
+        };
+        if let Start::Eye(star) = self.start {
+            if let Some((c, _)) = star.pick(d) {
+                st.rays_from_eye += 1;
+                st.rays_hit += 1;
+                hit = true;
+                let t = c.tet as usize;
+                let v = self.mesh.tets[t];
+                let s0 = if self.cell {
+                    self.values[t] as f64
+                } else {
+                    (0..4).map(|k| c.lambda[k] * self.values[v[k] as usize] as f64).sum()
+                };
+                match self.walk(o, d, (t, NO_FACE, 0.0, s0), &mut steps, &mut acc, &mut sc.fell, st) {
+                    Some(t_exit) => t_done = t_exit,
+                    None => {
+                        st.steps += steps as u64;
+                        return acc;
+                    }
+                }
+            }
+        }
         while let Some((t_hit, face, s_hit)) = self.next_entry(o, d, t_done, sc) {
             sc.entered.push(face);
-            if sc.entered.len() == 1 {
+            if !hit {
+                hit = true;
                 st.rays_hit += 1;
             }
-            match self.walk(o, d, (t_hit, face, s_hit), &mut steps, &mut acc, &mut sc.fell, st) {
+            let start = ((face >> 2) as usize, (face & 3) as usize, t_hit, s_hit);
+            match self.walk(o, d, start, &mut steps, &mut acc, &mut sc.fell, st) {
                 Some(t_exit) => t_done = t_exit,
                 None => break,
             }
@@ -315,6 +397,8 @@ impl Tracer<'_> {
     fn next_entry(&self, o: DVec3, d: DVec3, t_min: f64, sc: &mut Scratch) -> Option<(f64, u32, f64)> {
         let entered = &sc.entered;
         let t_lo = t_min - REENTRY_SLACK * t_min.abs();
+        // Entries behind the origin count only for rays walked from behind the eye.
+        let floor = if matches!(self.start, Start::Behind) { f64::NEG_INFINITY } else { 0.0 };
         let (t, item) = self.bvh.first_hit(o.to_array(), d.to_array(), t_lo, &mut sc.stack, |item| {
             let f = self.topo.boundary[item as usize];
             let v = self.mesh.tets[(f >> 2) as usize];
@@ -323,7 +407,7 @@ impl Tracer<'_> {
             // entering: the ray crosses the outward face against its normal
             let s = wab + wbc + wca;
             if wab <= 0.0 && wbc <= 0.0 && wca <= 0.0 && s < 0.0 && !entered.contains(&f) {
-                Some((a * (wbc / s) + b * (wca / s) + c * (wab / s)).dot(d)).filter(|&t| t > 0.0)
+                Some((a * (wbc / s) + b * (wca / s) + c * (wab / s)).dot(d)).filter(|&t| t > floor)
             } else {
                 None
             }
@@ -338,9 +422,10 @@ impl Tracer<'_> {
         Some((t.max(t_min), f, self.scalar(tet, vs, [wbc / s, wca / s, wab / s])))
     }
 
-    /// Walks from an entering hit to the boundary face where the ray leaves,
-    /// compositing; returns the exit distance, or `None` when the ray is done
-    /// (early termination or the step cap).
+    /// Walks from tetrahedron `tet`, entered through its face `k_in` ([`NO_FACE`]: the walk starts
+    /// inside it, at the eye) at distance `t_in` where the scalar is `s_in`, to the boundary face
+    /// where the ray leaves, compositing the parts beyond t = 0; returns the exit distance, or
+    /// `None` when the ray is done (early termination or the step cap).
     ///
     /// Folded meshes (a tetrahedron on the same side of a shared face as its
     /// neighbour: inverted or overlapping cells) break the walk: the ray leaves
@@ -355,16 +440,14 @@ impl Tracer<'_> {
         &self,
         o: DVec3,
         d: DVec3,
-        (t_hit, face, s_hit): (f64, u32, f64),
+        (mut tet, mut k_in, mut t_in, mut s_in): (usize, usize, f64, f64),
         steps: &mut usize,
         acc: &mut Accum,
         fell: &mut Vec<u32>,
         st: &mut RaycastStats,
     ) -> Option<f64> {
-        st.entries += 1;
+        st.entries += (k_in != NO_FACE) as u64;
         fell.clear();
-        let (mut tet, mut k_in) = ((face >> 2) as usize, (face & 3) as usize);
-        let (mut t_in, mut s_in) = (t_hit, s_hit);
         loop {
             *steps += 1;
             if *steps > self.step_cap {
@@ -403,9 +486,11 @@ impl Tracer<'_> {
                 st.fallbacks += 1;
                 // The entry face itself is an exit: this tetrahedron lies on the
                 // same side of it as the one the ray came from (a fold).
-                let [a, b, c] = FACES[k_in];
-                let (x, y, z) = (e[a][b], e[b][c], e[c][a]);
-                let folded = x >= 0.0 && y >= 0.0 && z >= 0.0 && x + y + z > 0.0;
+                let folded = k_in != NO_FACE && {
+                    let [a, b, c] = FACES[k_in];
+                    let (x, y, z) = (e[a][b], e[b][c], e[c][a]);
+                    x >= 0.0 && y >= 0.0 && z >= 0.0 && x + y + z > 0.0
+                };
                 if folded || fell.contains(&(tet as u32)) {
                     st.folds += 1;
                     return Some(t_in);
@@ -418,8 +503,16 @@ impl Tracer<'_> {
             let l = if s > 0.0 { [x / s, y / s, z / s] } else { [1.0 / 3.0; 3] };
             let t_out = (p[a] * l[0] + p[b] * l[1] + p[c] * l[2]).dot(d).max(t_in);
             let s_out = self.scalar(tet, [v[a], v[b], v[c]], l);
-            if self.transparent.is_empty() || !self.transparent[tet] {
-                let s0 = if self.cell { s_out } else { s_in };
+            if t_out <= 0.0 {
+                st.steps_behind += 1;
+            } else if self.transparent.is_empty() || !self.transparent[tet] {
+                let mut s0 = if self.cell { s_out } else { s_in };
+                if t_in < 0.0 {
+                    // The image plane cuts this segment: composite from t = 0 (the scalar is
+                    // linear along it).
+                    s0 += (s_out - s0) * (-t_in / (t_out - t_in));
+                    t_in = 0.0;
+                }
                 st.pieces += self.table.segment(s0, s_out, t_out - t_in, acc) as u64;
                 if acc.transmittance < EARLY_TERMINATION {
                     st.early_terminated += 1;

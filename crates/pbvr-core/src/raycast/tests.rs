@@ -227,15 +227,115 @@ fn nonfinite_values_refused_or_transparent() {
     assert!(pic.pixels.iter().all(|p| p.iter().all(|c| c.is_finite())));
 }
 
+/// Length of the ray `o + t d`, t ≥ 0, inside the box [lo, hi] (slabs, exact in f64).
+fn in_box(o: DVec3, d: DVec3, lo: [f64; 3], hi: [f64; 3]) -> f64 {
+    let (mut t0, mut t1) = (0.0f64, f64::INFINITY);
+    for k in 0..3 {
+        if d[k] == 0.0 {
+            if o[k] < lo[k] || o[k] > hi[k] {
+                return 0.0;
+            }
+            continue;
+        }
+        let (a, b) = ((lo[k] - o[k]) / d[k], (hi[k] - o[k]) / d[k]);
+        t0 = t0.max(a.min(b));
+        t1 = t1.min(a.max(b));
+    }
+    (t1 - t0).max(0.0)
+}
+
+/// A homogeneous block seen from inside: every pixel is the closed form of the ray's length from
+/// the eye to the block's surface, for a perspective eye strictly inside a cell, on a grid vertex
+/// (24 cells around it: the direction picks one per ray), on a cell face, and for an orthographic
+/// camera whose image plane cuts the block (rays walked from behind the plane). No near cut.
 #[test]
-fn camera_inside_uses_the_near_cut() {
-    let mesh = const_block([4, 4, 4], [-1.0; 3], [1.0; 3]);
-    let cam = r#"{"position": [0, 0, 0.9], "focal_point": [0, 0, -0.9], "view_up": [0, 1, 0], "view_angle": 30}"#;
-    let (pic, st) = render(&mesh, &scene(cam, 8, 8, BG, CONST_TF)).unwrap();
-    assert!(st.near_cut_dropped > 0 && st.tetrahedra + st.near_cut_dropped == mesh.tets.len());
-    // cut at z = 0.9 - 0.35*1.8 = 0.27: the kept cells fill z in [-1, 0]
-    let want = slab_color(1.0);
-    assert!(close(pic.at(4, 4), want, 0.01), "{:?} vs {want:?}", pic.at(4, 4));
+fn camera_inside_a_block_integrates_from_the_eye() {
+    let (lo, hi) = ([-1.0; 3], [1.0; 3]);
+    let mesh = const_block([4, 4, 4], lo, hi);
+    let cams = [
+        (
+            r#"{"position": [0.13, -0.21, 0.37], "focal_point": [0.6, 0.9, -0.4], "view_up": [0, 0, 1], "view_angle": 70}"#,
+            true,
+        ),
+        (r#"{"position": [0, 0, 0], "focal_point": [0.3, 1, 0.2], "view_up": [0, 0, 1], "view_angle": 80}"#, true),
+        (
+            r#"{"position": [0.5, 0.1, 0.33], "focal_point": [-1, 0.4, 0.1], "view_up": [0, 0, 1], "view_angle": 60}"#,
+            true,
+        ),
+        (
+            r#"{"position": [0.1, 0.2, 0.3], "focal_point": [0.4, 1.3, 0.1], "view_up": [0, 0, 1], "parallel_scale": 1.4}"#,
+            false,
+        ),
+    ];
+    for (cam, perspective) in cams {
+        let sc = scene(cam, 24, 18, BG, CONST_TF);
+        let (pic, st) = render(&mesh, &sc).unwrap();
+        assert_eq!((st.step_cap_hits, st.near_cut_dropped), (0, 0), "{cam}");
+        if perspective {
+            assert!(st.eye_cells >= 1 && st.rays_from_eye == 24 * 18, "{cam}: {st:?}");
+        } else {
+            assert!(st.rays_from_behind == 24 * 18 && st.steps_behind > 0, "{cam}: {st:?}");
+        }
+        let mut worst: f64 = 0.0;
+        for j in 0..18 {
+            for i in 0..24 {
+                let (o, d) = sc.camera.ray(i as f64 + 0.5, j as f64 + 0.5);
+                let want = slab_color(in_box(o, d, lo, hi));
+                worst = worst.max((0..3).map(|k| (pic.at(i, j)[k] as f64 - want[k]).abs()).fold(0.0, f64::max));
+            }
+        }
+        assert!(worst < 1e-6, "{cam}: worst {worst:e}");
+    }
+    // The near cut, when asked for, still drops the cells before its plane.
+    let opts = Options { near_cut: 0.35, ..Default::default() };
+    let sc = scene(cams[0].0, 8, 8, BG, CONST_TF);
+    let (_, st) = render_with(&mesh, &sc, &opts, &|_| {}).unwrap();
+    assert!(st.near_cut_dropped > 0 && st.tetrahedra + st.near_cut_dropped == mesh.tets.len() && st.eye_cells == 0);
+}
+
+/// A block with a hollow inside (its middle 2 × 2 × 2 cubes removed), the camera in the hollow:
+/// the rays start at the hollow's walls (no cell holds the eye) and cross the shell, whose length
+/// is the block's minus the hollow's; an orthographic view through the hollow leaves it and
+/// re-enters the shell behind as well as in front of the image plane.
+#[test]
+fn camera_in_a_hole_sees_the_shell() {
+    let (lo, hi) = ([-2.0; 3], [2.0; 3]);
+    let m = Block { dims: [4, 4, 4], lo, hi }.build(&["linear"]).unwrap();
+    let hollow = |c: usize| {
+        let (i, j, k) = (c % 4, (c / 4) % 4, c / 16);
+        (1..3).contains(&i) && (1..3).contains(&j) && (1..3).contains(&k)
+    };
+    let tets: Vec<[u32; 4]> = m.tets.iter().enumerate().filter(|(t, _)| !hollow(t / 6)).map(|(_, t)| *t).collect();
+    assert_eq!(tets.len(), (64 - 8) * 6);
+    let f = Field::from_f64("f", Location::Point, 1, &vec![0.5; m.points.len()]);
+    let mesh = Mesh::new(m.points, tets, vec![f]).unwrap();
+    let (hlo, hhi) = ([-1.0; 3], [1.0; 3]);
+    let cams = [
+        (r#"{"position": [0.2, -0.3, 0.1], "focal_point": [1, 2, 0.5], "view_up": [0, 0, 1], "view_angle": 90}"#, true),
+        (
+            r#"{"position": [0.2, -0.3, 0.1], "focal_point": [1, 2, 0.5], "view_up": [0, 0, 1], "parallel_scale": 2.5}"#,
+            false,
+        ),
+    ];
+    for (cam, perspective) in cams {
+        let sc = scene(cam, 30, 20, BG, CONST_TF);
+        let (pic, st) = render(&mesh, &sc).unwrap();
+        assert_eq!(st.step_cap_hits, 0);
+        assert_eq!(st.eye_cells, 0, "the eye is in the hole");
+        let mut checked = 0;
+        for j in 0..20 {
+            for i in 0..30 {
+                let (o, d) = sc.camera.ray(i as f64 + 0.5, j as f64 + 0.5);
+                // Solid = block minus hollow; along a line both are intervals.
+                let len = in_box(o, d, lo, hi) - in_box(o, d, hlo, hhi);
+                let want = slab_color(len);
+                let err = (0..3).map(|k| (pic.at(i, j)[k] as f64 - want[k]).abs()).fold(0.0, f64::max);
+                assert!(err < 1e-6, "{cam} ({i},{j}): {:?} vs {want:?}", pic.at(i, j));
+                checked += 1;
+            }
+        }
+        assert_eq!(checked, 600, "{perspective}");
+    }
 }
 
 /// A scalar linear across many tetrahedra (s = x + 2y + 3z on a tetrahedralized
