@@ -93,6 +93,7 @@ pub fn roofline(r: &Prepared, buffer: &SplatBuffer, kind: SplatKind, count: u64)
         seed: r.seed,
         hooks: None,
         strata: true,
+        vertices: None,
     };
     // The frame's particles, in generation order, generated once outside the timing.
     let kept = Mutex::new(Vec::with_capacity(ROOFLINE_CHUNK));

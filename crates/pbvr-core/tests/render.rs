@@ -319,6 +319,44 @@ fn cached_plan_gives_the_fresh_picture_for_every_view() {
     }
 }
 
+/// Paper mode's kept particles (recorded by the first frame of a cached plan, only placed by the
+/// later ones) give the pictures of generating every candidate, bit for bit: views turning
+/// around the mesh and one from inside it (particles before the near plane and off screen),
+/// two ensembles, one and four layers, both splats; and the backend does keep them.
+#[test]
+fn kept_particles_give_the_generated_pictures() {
+    use pbvr_core::backend::SplatKind;
+    let (mesh, s0) = gaussians(Some(Mode::Paper), 3);
+    let inside = Camera::new(
+        DVec3::new(0.1, -0.2, 0.05),
+        DVec3::new(0.5, 1.0, 0.3),
+        DVec3::Z,
+        Projection::Perspective { view_angle: 70.0 },
+        48,
+        32,
+    )
+    .unwrap();
+    for (layers, kind) in [(1, SplatKind::Atomic), (1, SplatKind::Binned), (4, SplatKind::Atomic)] {
+        let mut keep = Frame::new(CpuBackend::new(kind));
+        // Without culling, the generated draw counts every candidate as the kept one does.
+        let mut fresh = Frame::new(CpuBackend::new(kind).with_kept_particles(false).with_occlusion(false));
+        keep.reuse_paper_plan = true;
+        fresh.reuse_paper_plan = true;
+        let mut s = s0.clone();
+        s.pbvr.layers = layers;
+        s.pbvr.ensembles = 2;
+        for k in 0..4 {
+            s.camera = if k == 3 { inside } else { pbvr_core::bench::rotate(&s0.camera, 40.0 * k as f64).unwrap() };
+            let (a, sa) = keep.render(&mesh, &s).unwrap();
+            let (b, sb) = fresh.render(&mesh, &s).unwrap();
+            assert!(b.pixels.iter().any(|p| p[0] > 0.02), "view {k}: image is empty");
+            assert!(a.pixels == b.pixels, "layers {layers} {kind:?} view {k}: kept particles changed the picture");
+            assert_eq!((sa.candidates, sa.accepted, sa.drawn), (sb.candidates, sb.accepted, sb.drawn), "view {k}");
+            assert!(keep.backend().kept_bytes() > 0 && fresh.backend().kept_bytes() == 0);
+        }
+    }
+}
+
 /// One `Frame` kept across edits — camera, image size, subpixel level, field switch, colour-only
 /// and opacity edits, layers, ensembles, mode, splat kind — gives after every edit the picture
 /// a fresh render of the edited scene gives: what it keeps (plan cache, tables, derived field,

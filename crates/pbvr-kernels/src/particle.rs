@@ -139,6 +139,61 @@ pub fn candidate_unless<const EARLY: bool>(
     }
 }
 
+/// Paper mode's half of [`candidate`] that no view changes (its acceptance a(s) depends on the
+/// scalar only): candidate `j` of the cell keyed `cell` in `ensemble`, with vertex scalars
+/// `scalar` and acceptance factor `k`, gives its barycentric weights and scalar when accepted.
+/// Followed by [`place`] it is [`candidate`] under [`Density::Paper`], bit for bit (the same
+/// words, the same operations), so a renderer may keep the accepted particles of a paper-mode
+/// plan and only place them for each new view.
+#[inline(always)]
+pub fn paper_accepted(
+    seed: u32,
+    ensemble: u32,
+    cell: u32,
+    scalar: &Linear<f32>,
+    k: f32,
+    j: u32,
+    weight: impl Fn(f32) -> f32,
+) -> Option<([f32; 3], f32)> {
+    let r = particle_words(seed, cell, ensemble, j);
+    let b = fold(unit(r[0]), unit(r[1]), unit(r[2]));
+    let s = scalar.at(b);
+    accept(unit(r[3]), weight(s), k).then_some((b, s))
+}
+
+/// Where a particle lands.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Placed {
+    /// Nearer than the near plane (clipped: [`Outcome::Rejected`]).
+    Near,
+    /// Beyond the near plane, off screen ([`Outcome::OffScreen`]).
+    Off,
+    /// On screen: its subpixel and view depth.
+    On {
+        /// Row-major subpixel index.
+        index: u32,
+        /// View depth (> 0).
+        depth: f32,
+    },
+}
+
+/// The view's half of a candidate: where the particle at barycentric weights `b` of a
+/// tetrahedron with homogeneous subpixel vertices `position` lands in the view of `f` (the
+/// position, near-plane clip and subpixel steps of [`candidate`], in its order).
+#[inline(always)]
+pub fn place(f: &FrameConsts, position: &Linear<[f32; 4]>, b: [f32; 3]) -> Placed {
+    let h = position.at(b);
+    let z = h[2];
+    if !(z >= f.z_near) {
+        return Placed::Near;
+    }
+    let (x, y) = subpixel(h);
+    match subpixel_index(x, y, f.width, f.height) {
+        Some(index) => Placed::On { index, depth: z },
+        None => Placed::Off,
+    }
+}
+
 /// Candidates per [`candidates_unless`] block.
 pub const LANES: usize = 8;
 
@@ -270,6 +325,37 @@ mod tests {
             }
             assert!(seen.iter().all(|&n| n > 50), "{density:?}: every case occurs {seen:?}");
         }
+    }
+
+    /// Paper mode split in two — the view-independent acceptance, then the placement — is the
+    /// single-candidate rule, outcome by outcome, bit for bit.
+    #[test]
+    fn paper_mode_in_two_halves_is_the_candidate_rule() {
+        let f = FrameConsts { seed: 5, ensemble: 3, width: 100, height: 80, z_near: 0.5, density: Density::Paper };
+        let mut seen = [0u32; 4];
+        for seed in 0..8 {
+            let g = cell(seed);
+            let weight = |s: f32| s.clamp(0.0, 1.0);
+            for j in 0..3000 {
+                let two = match paper_accepted(f.seed, f.ensemble, g.cell, &g.scalar, g.k, j, weight) {
+                    None => Outcome::Rejected,
+                    Some((b, s)) => match place(&f, &g.position, b) {
+                        Placed::Near => Outcome::Rejected,
+                        Placed::Off => Outcome::OffScreen,
+                        Placed::On { index, depth } => Outcome::Drawn { index, depth, scalar: s },
+                    },
+                };
+                let one = candidate(&f, &g, j, weight);
+                assert_eq!(two, one, "seed {seed} j {j}");
+                seen[match one {
+                    Outcome::Rejected => 0,
+                    Outcome::OffScreen => 1,
+                    Outcome::Drawn { .. } => 2,
+                    Outcome::Hidden => 3,
+                }] += 1;
+            }
+        }
+        assert!(seen[..3].iter().all(|&n| n > 100), "every outcome occurs: {seen:?}");
     }
 
     /// Lane by lane, a block is the single-candidate rule, early test on and off (hiding a

@@ -3,17 +3,21 @@
 //! (`splat`: atomic min, or binned by tile; the layered buffer for 3D
 //! superimposing), and resolves into the caller's picture (`resolve`). Paper
 //! mode's prefix sums of a cached plan are kept per (plan, seed, ensemble), so
-//! later frames of the same plan skip the count stage. The plan's depth buckets
-//! are drawn front to back with occlusion culling on screen tiles
+//! later frames of the same plan skip the count stage, and so are its accepted
+//! particles within a budget that grows with the mesh (`sample::kept`): later
+//! frames only place them in their view. The mesh's points are projected once
+//! per view and shared by every cell and ensemble of the frame. The plan's
+//! depth buckets are drawn front to back with occlusion culling on screen tiles
 //! (`splat::tiles`; the picture is the same bit for bit without it).
 
 use super::{Backend, Capabilities, Draw, DrawStats, KeyPacking, Output, StageAllocs};
 use crate::error::{Error, Result};
 use crate::limits;
-use crate::prepare::Prepared;
+use crate::prepare::{Plan, Prepared};
 use crate::resolve::layers::resolve_layers_into;
 use crate::resolve::resolve_into;
-use crate::sample::{BatchSink, Sampler, Sink};
+use crate::sample::kept::{self, Kept};
+use crate::sample::{project_vertices, BatchSink, SampleStats, Sampler, Sink};
 use crate::splat::binned::{Binner, BIN_CAPACITY};
 use crate::splat::layers::{LayerBuffer, SplatTarget};
 use crate::splat::tiles::{Coverage, Tiles};
@@ -57,6 +61,44 @@ pub struct CpuBackend {
     /// The running picture of [`Output::Resident`] draws, and its size.
     picture: Vec<[f32; 3]>,
     resident: Option<(u32, u32)>,
+    /// The mesh's points in the last frame's view ([`project_vertices`]) and what they were
+    /// projected for (the view matrix's bits, the points' address and count).
+    vertices: Vec<[f32; 4]>,
+    vertices_for: Option<([u64; 16], usize, usize)>,
+    /// Paper mode's accepted particles per (plan, seed, ensemble) of the current cached plan.
+    kept: Vec<((u64, u32, u32), Kept)>,
+    /// (plan, seed, ensemble) whose record did not fit the budget (drawn by generating).
+    declined: Vec<(u64, u32, u32)>,
+    /// Keep paper mode's accepted particles (on by default).
+    keep: bool,
+}
+
+/// What one draw does: place kept particles, or generate the plan's candidates (with the
+/// occlusion tiles when culling).
+enum Work<'a> {
+    Kept(&'a Kept),
+    Generate { offsets: &'a [u64], tiles: Option<&'a mut Tiles> },
+}
+
+impl Work<'_> {
+    /// Runs the draw into sinks from `make`, finished by `done`.
+    fn run<S: Sink>(
+        self,
+        sampler: &Sampler,
+        plan: &Plan,
+        ensemble: u32,
+        coverage: &dyn Coverage,
+        make: &(impl Fn() -> S + Sync),
+        done: &(impl Fn(S) + Sync),
+    ) -> SampleStats {
+        match self {
+            Work::Kept(k) => k.draw(sampler, sampler.vertices.unwrap_or(&[]), make, done),
+            Work::Generate { offsets, tiles } => {
+                let occ = tiles.map(|t| (t, coverage));
+                sampler.sample_culled(plan, offsets, ensemble, make, done, occ)
+            }
+        }
+    }
 }
 
 impl std::fmt::Debug for CpuBackend {
@@ -111,7 +153,24 @@ impl CpuBackend {
             tiles: None,
             picture: Vec::new(),
             resident: None,
+            vertices: Vec::new(),
+            vertices_for: None,
+            kept: Vec::new(),
+            declined: Vec::new(),
+            keep: true,
         }
+    }
+
+    /// The same backend keeping paper mode's accepted particles across frames of a cached plan
+    /// (on, the default: later frames only place them; pictures bit for bit the same) or not.
+    pub fn with_kept_particles(mut self, on: bool) -> CpuBackend {
+        self.keep = on;
+        self
+    }
+
+    /// Bytes of kept particles held (paper mode; at most [`kept::budget`] of the mesh's cells).
+    pub fn kept_bytes(&self) -> u64 {
+        self.kept.iter().map(|k| k.1.bytes()).sum()
     }
 
     /// The same backend with occlusion culling on or off (on by default; the picture is the
@@ -397,21 +456,43 @@ impl CpuBackend {
 
         let (t, a) = (Instant::now(), c.allocations());
         self.ready(frame)?;
+        // The mesh's points in this view, once for every ensemble of the frame.
+        let mesh = frame.mesh;
+        let key = (frame.view.m.to_cols_array().map(f64::to_bits), mesh.points.as_ptr() as usize, mesh.points.len());
+        if self.vertices_for != Some(key) {
+            project_vertices(mesh, &frame.view, &mut self.vertices);
+            self.vertices_for = Some(key);
+        }
         let sampler = Sampler {
-            mesh: frame.mesh,
+            mesh,
             scalars: frame.scalars,
             view: &frame.view,
             weight: frame.weight,
             seed: frame.seed,
             hooks: Some(frame),
             strata: self.strata,
+            vertices: Some(&self.vertices),
         };
         let offsets: &[u64] = match (&owned, kept) {
             (Some(v), _) => v,
             (None, Some(i)) => &self.offsets[i].3,
             (None, None) => return Err(Error::Internal("no prefix sum for the draw".into())),
         };
+        // Paper mode, cached plan: place the kept particles, recording them first if need be.
         let plan = frame.host_plan()?;
+        let id = (plan.id, frame.seed, ensemble);
+        let paper = self.keep && kept.is_some() && plan.mode == crate::scene::Mode::Paper;
+        if paper && !self.kept.iter().any(|k| k.0 == id) && !self.declined.contains(&id) {
+            self.kept.retain(|k| k.0 .0 == plan.id);
+            self.declined.retain(|k| k.0 == plan.id);
+            let room = kept::budget(mesh.tets.len()).saturating_sub(self.kept.iter().map(|k| k.1.bytes()).sum());
+            match Kept::record(&sampler, plan, offsets, ensemble, room) {
+                Some(k) => self.kept.push((id, k)),
+                None if c.cancelled() => return Err(Error::Cancelled),
+                None => self.declined.push(id),
+            }
+        }
+        let kept_particles = if paper { self.kept.iter().find(|k| k.0 == id).map(|k| &k.1) } else { None };
         let (w, h) = (frame.view.width, frame.view.height);
         let mut tiles = match self.tiles.take() {
             Some(mut t) if t.width == w && t.height == h => {
@@ -420,37 +501,34 @@ impl CpuBackend {
             }
             _ => Tiles::new(w, h),
         };
-        let occlusion = self.occlusion;
+        let work = match kept_particles {
+            Some(k) => Work::Kept(k),
+            None => Work::Generate { offsets, tiles: self.occlusion.then_some(&mut tiles) },
+        };
         st.sample = match (&self.layered, &self.buffer, self.kind) {
-            (Some(layered), _, _) => {
-                let occ = occlusion.then_some((&mut tiles, layered as &dyn Coverage));
-                sampler.sample_culled(
-                    plan,
-                    offsets,
-                    ensemble,
-                    &|| BatchSink { batch: Batch::default(), buffer: layered },
-                    &|mut s| s.batch.flush(s.buffer),
-                    occ,
-                )
-            }
-            (None, Some(buffer), SplatKind::Atomic) => {
-                let occ = occlusion.then_some((&mut tiles, buffer as &dyn Coverage));
-                sampler.sample_culled(
-                    plan,
-                    offsets,
-                    ensemble,
-                    &|| BatchSink { batch: Batch::default(), buffer },
-                    &|mut s| s.batch.flush(s.buffer),
-                    occ,
-                )
-            }
+            (Some(layered), _, _) => work.run(
+                &sampler,
+                plan,
+                ensemble,
+                layered,
+                &|| BatchSink { batch: Batch::default(), buffer: layered },
+                &|mut s| s.batch.flush(s.buffer),
+            ),
+            (None, Some(buffer), SplatKind::Atomic) => work.run(
+                &sampler,
+                plan,
+                ensemble,
+                buffer,
+                &|| BatchSink { batch: Batch::default(), buffer },
+                &|mut s| s.batch.flush(s.buffer),
+            ),
             (None, Some(buffer), SplatKind::Binned) => {
                 let subpixels = buffer.width as u64 * buffer.height as u64;
-                let occ = occlusion.then_some((&mut tiles, buffer as &dyn Coverage));
-                sampler.sample_culled(
+                work.run(
+                    &sampler,
                     plan,
-                    offsets,
                     ensemble,
+                    buffer,
                     &|| PooledBinner { binner: Some(self.take_binner(subpixels)), buffer },
                     &|mut s: PooledBinner| {
                         if let Some(mut b) = s.binner.take() {
@@ -458,7 +536,6 @@ impl CpuBackend {
                             self.give_binner(b);
                         }
                     },
-                    occ,
                 )
             }
             (None, None, _) => return Err(Error::Internal("no subpixel buffer after ready()".into())),

@@ -13,6 +13,7 @@
 
 pub mod clip;
 pub mod lut;
+mod plan;
 mod prepared;
 
 use crate::error::{Error, Result};
@@ -21,88 +22,15 @@ use crate::scene::camera::{Camera, Projection};
 use crate::scene::tf::TransferFunction;
 use crate::scene::Mode;
 use glam::{DMat4, DVec3, DVec4};
-use pbvr_kernels::count::{cell_count, Expected};
 use pbvr_kernels::hash::CELL_STREAM;
 use rayon::prelude::*;
 
 pub use clip::Piece;
 
 pub use lut::{Lut, LUT_SIZE};
+use plan::next_plan_id;
+pub use plan::{Plan, ScreenRect, CHUNK, WHOLE};
 pub use prepared::{Control, Prepared, Progress};
-
-/// A tetrahedron's subpixel rectangle and view-depth range (from its f64 projection): what
-/// occlusion culling tests against the tiles. All NaN when a vertex is nearer than the near
-/// plane (its projection is unbounded: never culled).
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct ScreenRect {
-    /// Smallest subpixel x.
-    pub x0: f32,
-    /// Smallest subpixel y.
-    pub y0: f32,
-    /// Largest subpixel x.
-    pub x1: f32,
-    /// Largest subpixel y.
-    pub y1: f32,
-    /// Nearest view depth.
-    pub zmin: f32,
-    /// Farthest view depth.
-    pub zmax: f32,
-}
-
-impl ScreenRect {
-    /// The rectangle of a tetrahedron with f32 homogeneous subpixel vertices `h` (X·w, Y·w, z,
-    /// w), `None` when a vertex is nearer than `z_near` (its projection is not bounded then).
-    #[inline]
-    pub fn of(h: &[[f32; 4]; 4], z_near: f32) -> Option<ScreenRect> {
-        let mut r = ScreenRect {
-            x0: f32::INFINITY,
-            y0: f32::INFINITY,
-            x1: f32::NEG_INFINITY,
-            y1: f32::NEG_INFINITY,
-            zmin: f32::INFINITY,
-            zmax: 0.0,
-        };
-        for v in h {
-            if !(v[2] >= z_near && v[3] > 0.0) {
-                return None;
-            }
-            let (x, y) = (v[0] / v[3], v[1] / v[3]);
-            r.x0 = r.x0.min(x);
-            r.x1 = r.x1.max(x);
-            r.y0 = r.y0.min(y);
-            r.y1 = r.y1.max(y);
-            r.zmin = r.zmin.min(v[2]);
-            r.zmax = r.zmax.max(v[2]);
-        }
-        Some(r)
-    }
-
-    /// Area in subpixels, at least one.
-    #[inline]
-    pub fn area(&self) -> f32 {
-        ((self.x1 - self.x0) * (self.y1 - self.y0)).max(1.0)
-    }
-
-    /// The plan's entry: from the f64 homogeneous subpixel vertices, rounded to f32 as the
-    /// sampler rounds them; all NaN when unbounded.
-    fn of_homogeneous(view: &View, h: &[DVec4; 4]) -> ScreenRect {
-        let h = h.map(|v| v.as_vec4().to_array());
-        ScreenRect::of(&h, view.z_near as f32).unwrap_or(ScreenRect {
-            x0: f32::NAN,
-            y0: f32::NAN,
-            x1: f32::NAN,
-            y1: f32::NAN,
-            zmin: f32::NAN,
-            zmax: f32::NAN,
-        })
-    }
-}
-
-/// A fresh plan identity (see [`Plan::id`]).
-fn next_plan_id() -> u64 {
-    static NEXT: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
-    NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed)
-}
 
 pub use crate::limits::MAX_CANDIDATES;
 
@@ -259,49 +187,6 @@ impl PrepareStats {
         self.volume_sampled += o.volume_sampled;
         self.volume_visible += o.volume_visible;
     }
-}
-
-/// Plan entries with `piece[i] == WHOLE` sample their whole cell.
-pub const WHOLE: u32 = u32::MAX;
-
-/// Which cells to sample and how.
-#[derive(Clone, Debug)]
-pub struct Plan {
-    /// Identity of this plan, unique in the process: a backend may keep data derived from it
-    /// (uploaded cells, prefix sums) for as long as a frame hands it the same id. A cached
-    /// plan keeps its id across frames.
-    pub id: u64,
-    /// Mode the densities follow.
-    pub mode: Mode,
-    /// Per entry: the sampled tetrahedron (the cell of a piece).
-    pub cells: Vec<u32>,
-    /// Per entry: [`WHOLE`] for a whole cell, else the index of its piece in `pieces`.
-    pub piece: Vec<u32>,
-    /// Pieces of the cells split against the frustum (physical mode).
-    pub pieces: Vec<Piece>,
-    /// Entry indices where each depth bucket starts, front to back, and the entry count last
-    /// (`[0, n]`: one bucket, no order). Entries of a bucket have their nearest depth in one
-    /// range, nearer buckets first (the order occlusion culling needs; the picture does not
-    /// depend on the order).
-    pub buckets: Vec<usize>,
-    /// Per bucket: a depth every entry of the bucket is nearer than at its nearest (the last is
-    /// +∞), so a part of an entry lying wholly beyond it can wait for a later bucket.
-    pub bucket_depths: Vec<f32>,
-    /// Per entry of an ordered plan (empty otherwise): its screen rectangle and depth range, for
-    /// occlusion culling without projecting it again.
-    pub rects: Vec<ScreenRect>,
-    /// Expected candidates per entry (before stochastic rounding).
-    pub expected: Vec<f64>,
-    /// Per entry: paper 1; physical orthographic 1/τ_max; perspective z_min²/(τ_max·g_max)
-    /// (the acceptance is then τ(s)·k, resp. τ(s)·k·(r/z)/z²).
-    pub accept: Vec<f32>,
-    /// What happened to the cells.
-    pub stats: PrepareStats,
-    /// Σ expected.
-    pub expected_total: f64,
-    /// The hash's cell word per sampled cell when the mesh carries global ids
-    /// ([`Mesh::cell_ids`]); `None`: the cell's index in `cells`. Read it with [`Plan::word`].
-    pub words: Option<Vec<u32>>,
 }
 
 /// V_grid for paper mode: the summed volume of the cells whose mean opacity over their scalar
@@ -503,7 +388,7 @@ fn too_many(c: u32, e: f64) -> Error {
 }
 
 /// Cells per parallel chunk when building plans (each chunk's output is concatenated in order).
-const CHUNK: usize = 1 << 16;
+const CELL_CHUNK: usize = 1 << 16;
 
 /// Per chunk of candidate cells: the entries it plans (in cell order), and their nearest depths
 /// when the plan is ordered.
@@ -664,7 +549,7 @@ fn order_front_to_back(all: &mut Entries, total: f64, subpixels: f64) -> (Vec<us
     let mut acc = 0.0;
     let least = (BUCKET_PER_SUBPIXEL * subpixels)
         .max(total / MAX_BUCKETS)
-        .max((BUCKET_CHUNKS * crate::sample::CHUNK as usize * rayon::current_num_threads()) as f64);
+        .max((BUCKET_CHUNKS * CHUNK as usize * rayon::current_num_threads()) as f64);
     // Bin b holds the depths z with ln(z / lo) / span · DEPTH_BINS < b + 1.
     let bin_end = |b: usize| {
         if span > 0.0 {
@@ -768,11 +653,11 @@ impl PlanCache {
                 };
                 paper_v_grid = v;
                 let per_volume = particles as f64 / v;
-                let parts: Vec<Part> = (0..n.div_ceil(CHUNK))
+                let parts: Vec<Part> = (0..n.div_ceil(CELL_CHUNK))
                     .into_par_iter()
                     .map(|k| {
                         let mut out = Entries::default();
-                        for c in k * CHUNK..((k + 1) * CHUNK).min(n) {
+                        for c in k * CELL_CHUNK..((k + 1) * CELL_CHUNK).min(n) {
                             let e = match interval(mesh, scalars, c) {
                                 Some((lo, hi)) if tf.mean_opacity_in(lo, hi) >= skip_threshold => {
                                     mesh.volumes[c] as f64 * per_volume
@@ -798,11 +683,11 @@ impl PlanCache {
                 Base::Paper(concat(parts, Mode::Paper, 0.0, stats)?.with_words(mesh))
             }
             Mode::Physical => {
-                let parts: Vec<(Vec<u32>, Vec<f64>, u64)> = (0..n.div_ceil(CHUNK))
+                let parts: Vec<(Vec<u32>, Vec<f64>, u64)> = (0..n.div_ceil(CELL_CHUNK))
                     .into_par_iter()
                     .map(|k| {
                         let (mut cells, mut tau, mut skipped) = (Vec::new(), Vec::new(), 0u64);
-                        for c in k * CHUNK..((k + 1) * CHUNK).min(n) {
+                        for c in k * CELL_CHUNK..((k + 1) * CELL_CHUNK).min(n) {
                             let t = match interval(mesh, scalars, c) {
                                 Some((lo, hi)) => -(1.0 - tf.max_opacity_in(lo, hi)).ln() / tf.unit_distance,
                                 None => 0.0,
@@ -927,12 +812,12 @@ impl PlanCache {
             Base::Physical { cells, skipped, .. } => (Mode::Physical, cells, *skipped),
         };
         let parts: Vec<Part> = cells
-            .par_chunks(CHUNK)
+            .par_chunks(CELL_CHUNK)
             .enumerate()
             .map(|(k, chunk)| {
                 let mut out = Entries::default();
                 for (j, &c) in chunk.iter().enumerate() {
-                    let i = k * CHUNK + j;
+                    let i = k * CELL_CHUNK + j;
                     let Some(Projected { points, h, proj, zmin, clipped }) = project_cell(mesh, view, c as usize)
                     else {
                         out.stats.cells_culled += 1;
@@ -1003,69 +888,6 @@ impl PlanCache {
             .collect();
         let stats = PrepareStats { cells_total: self.cells_total, cells_skipped: skipped, ..Default::default() };
         Ok(concat(parts, mode, view.width as f64 * view.height as f64, stats)?.with_words(mesh))
-    }
-}
-
-impl Plan {
-    /// Fills [`Plan::words`] from the mesh's global cell ids (left `None` without them).
-    fn with_words(mut self, mesh: &Mesh) -> Plan {
-        if let Some(ids) = &mesh.cell_ids {
-            self.words = Some(self.cells.par_iter().map(|&c| ids[c as usize]).collect());
-        }
-        self
-    }
-
-    /// The hash's cell word of sampled cell `i`: its global id, or its index in the mesh.
-    #[inline]
-    pub fn word(&self, i: usize) -> u32 {
-        match &self.words {
-            Some(w) => w[i],
-            None => self.cells[i],
-        }
-    }
-
-    /// Plans one frame. `particles` is p_max for paper mode (ignored in physical mode).
-    /// The same as [`PlanCache::new`] then [`PlanCache::plan`]: keep the cache to plan other views.
-    pub fn new(
-        mesh: &Mesh,
-        scalars: Scalars,
-        tf: &TransferFunction,
-        view: &View,
-        mode: Mode,
-        particles: u64,
-        skip_threshold: f64,
-    ) -> Result<Plan> {
-        PlanCache::new(mesh, scalars, tf, mode, particles, skip_threshold)?.plan(mesh, view)
-    }
-
-    /// The hash's ensemble word of an entry with piece index `piece` (see [`Plan::piece`]).
-    #[inline]
-    pub fn stream(&self, piece: u32, ensemble: u32) -> u32 {
-        if piece == WHOLE {
-            ensemble
-        } else {
-            pbvr_kernels::hash::piece_stream(ensemble, self.pieces[piece as usize].id)
-        }
-    }
-
-    /// Prefix sum of the stochastically rounded counts for `ensemble`: `offsets[i]..offsets[i+1]`
-    /// are the candidates of sampled cell `i` (one hash per cell decides the fractional part).
-    pub fn offsets(&self, seed: u32, ensemble: u32) -> Vec<u64> {
-        let counts: Vec<u64> = (0..self.cells.len())
-            .into_par_iter()
-            .map(|i| {
-                let stream = self.stream(self.piece[i], ensemble);
-                cell_count(Expected::of(self.expected[i]), seed, self.word(i), stream) as u64
-            })
-            .collect();
-        let mut offsets = Vec::with_capacity(counts.len() + 1);
-        let mut acc = 0u64;
-        offsets.push(0);
-        for n in counts {
-            acc += n;
-            offsets.push(acc);
-        }
-        offsets
     }
 }
 

@@ -5,10 +5,11 @@
 //! ρ(x)/ρ_max). Accepted particles are projected by interpolating the cell's
 //! four homogeneous subpixel coordinates (exact for perspective) and splatted.
 //! Work is split into fixed-size chunks of the candidate prefix sum, so one
-//! large cell is shared among threads; nothing is stored per particle.
+//! large cell is shared among threads; nothing is stored per particle, except
+//! paper mode's accepted particles where a backend keeps them ([`kept`]).
 
 use crate::mesh::Mesh;
-use crate::prepare::{Lut, Plan, Scalars, ScreenRect, View, WHOLE};
+use crate::prepare::{Lut, Plan, Scalars, ScreenRect, View, CHUNK, WHOLE};
 use crate::scene::Mode;
 use crate::splat::layers::SplatTarget;
 use crate::splat::tiles::{Coverage, Tiles};
@@ -20,6 +21,7 @@ use pbvr_kernels::particle::{candidate_unless, candidates_unless, CellConsts, De
 use rayon::prelude::*;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
+pub mod kept;
 mod strata;
 
 /// Where generated particles go: the splat batch, or (benchmarks) a checksum or a recorder.
@@ -57,9 +59,6 @@ impl<T: SplatTarget> Sink for BatchSink<'_, T> {
     }
 }
 
-/// Candidates per work chunk.
-pub const CHUNK: u64 = 1 << 16;
-
 /// Particle counts of one pass.
 #[derive(Clone, Copy, Debug, Default, serde::Serialize)]
 pub struct SampleStats {
@@ -73,6 +72,9 @@ pub struct SampleStats {
     pub culled: u64,
     /// Candidates not generated because their part of a deep entry lay off screen.
     pub off_screen: u64,
+    /// Kept particles placed instead of generating their candidates (paper mode, [`kept`]): the
+    /// other counts are then those the candidates would have given.
+    pub kept: u64,
 }
 
 impl std::ops::Add for SampleStats {
@@ -84,6 +86,7 @@ impl std::ops::Add for SampleStats {
             drawn: self.drawn + o.drawn,
             culled: self.culled + o.culled,
             off_screen: self.off_screen + o.off_screen,
+            kept: self.kept + o.kept,
         }
     }
 }
@@ -106,6 +109,21 @@ pub struct Sampler<'a> {
     /// Physical mode: draw deep entries as their stratified bisection trees ([`strata`]); off,
     /// every entry is drawn whole, as the GPU backend does.
     pub strata: bool,
+    /// The mesh's points in this view ([`project_vertices`]), when the caller made them: whole
+    /// cells then read their vertices' coordinates instead of projecting them.
+    pub vertices: Option<&'a [[f32; 4]]>,
+}
+
+/// The mesh's points projected to homogeneous subpixel coordinates (X·w, Y·w, z, w) of `view`
+/// in f64 and rounded to f32: what the sampler computes for each vertex of a cell, once per
+/// point of the view instead of once per cell and ensemble (the same bits).
+pub fn project_vertices(mesh: &Mesh, view: &View, out: &mut Vec<[f32; 4]>) {
+    out.clear();
+    out.par_extend(
+        mesh.points
+            .par_iter()
+            .map(|p| (view.m * DVec3::from(p.map(|c| c as f64)).extend(1.0)).to_array().map(|c| c as f32)),
+    );
 }
 
 const PAPER: u8 = 0;
@@ -119,6 +137,19 @@ impl Sampler<'_> {
     fn geom(&self, plan: &Plan, i: usize, k: f32) -> (CellConsts, [[f32; 4]; 4]) {
         let cell = plan.cells[i];
         let piece = plan.piece.get(i).copied().unwrap_or(WHOLE);
+        if piece == WHOLE {
+            if let Some(vertices) = self.vertices {
+                let h = self.mesh.tets[cell as usize].map(|v| vertices[v as usize]);
+                let scalar = self.scalars.at(self.mesh, cell as usize);
+                let g = CellConsts {
+                    cell: plan.word(i),
+                    scalar: Linear::<f32>::new(scalar),
+                    position: Linear::<[f32; 4]>::new(h),
+                    k,
+                };
+                return (g, h);
+            }
+        }
         let (points, scalar) = if piece == WHOLE {
             let t = self.mesh.tets[cell as usize];
             (t.map(|v| self.mesh.point(v)), self.scalars.at(self.mesh, cell as usize))
@@ -618,6 +649,7 @@ mod tests {
             seed: 3,
             hooks: None,
             strata: true,
+            vertices: None,
         };
         // Independent projection: glam's right-handed look-at and OpenGL perspective, NDC to subpixels.
         let (w, h, l) = (cam.width as f32, cam.height as f32, 3.0f32);
