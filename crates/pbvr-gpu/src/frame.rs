@@ -95,7 +95,14 @@ pub struct SampleCounts {
 
 impl From<SampleCounts> for SampleStats {
     fn from(c: SampleCounts) -> SampleStats {
-        SampleStats { candidates: c.candidates, accepted: c.accepted, drawn: c.drawn, culled: 0, off_screen: 0 }
+        SampleStats {
+            candidates: c.candidates,
+            accepted: c.accepted,
+            drawn: c.drawn,
+            culled: 0,
+            off_screen: 0,
+            kept: 0,
+        }
     }
 }
 
