@@ -1046,6 +1046,58 @@ mod ui_tests {
         assert!(fresh == *s.picture(), "the recoloured picture is not the edited scene's");
     }
 
+    /// The GPU backend on the harness's own wgpu device, resident: the window samples the
+    /// device's texture. No frame waits for the device or reads the picture back (only the
+    /// counters, asynchronously), the window shows the volume, and the picture read back on
+    /// demand is the CPU backend's render of the rest scene.
+    #[test]
+    fn the_gpu_frame_stays_on_the_device_and_the_window_shows_it() {
+        let path = Path::new(SCENE);
+        let scene = Scene::load(path).unwrap();
+        let mesh = pbvr_core::load(scene.mesh_path().unwrap()).unwrap().mesh;
+        let volume = Volume { mesh: Arc::new(mesh), path: scene.mesh.clone(), time: 0.0 };
+        let mut h = Harness::builder().with_size(Vec2::new(1000.0, 620.0)).wgpu().build_eframe(move |cc| {
+            let backend = backend_on(cc, BackendChoice::Gpu).expect("the GPU backend on the harness's device");
+            let mut session = Session::new(vec![volume], scene, backend, 1e3).unwrap();
+            session.max_ensembles = 3;
+            let mut app = ViewerApp::new(session, None, None, Arc::new(Mutex::new(None)));
+            app.show_resident(cc.wgpu_render_state.as_ref());
+            app
+        });
+        // The harness ran frames while it was built; start the picture again and watch them.
+        h.state_mut().session.touch();
+        let mut stats = Vec::new();
+        for _ in 0..6 {
+            h.step();
+            if let Some(st) = h.state().last_info.as_ref().and_then(|i| i.stats.clone()) {
+                stats.push(st);
+            }
+        }
+        assert!(h.state().session.resident(), "the GPU session is resident");
+        assert!(stats.len() >= 3, "{} frames drew; status: {}", stats.len(), h.state().status);
+        for st in &stats {
+            assert_eq!(st.device.host_waits, 0, "a resident frame waited: {:?}", st.device);
+            assert!(st.device.readback_bytes <= 4096, "a resident frame read back {:?}", st.device);
+            assert!(st.device.submits <= 2, "{:?}", st.device);
+        }
+        let img = h.render().expect("kittest's wgpu renderer (lavapipe where there is no GPU)");
+        let bright = img.enumerate_pixels().filter(|(x, _, p)| *x > 340 && p.0[0].max(p.0[1]).max(p.0[2]) > 60).count();
+        assert!(bright > 200, "only {bright} bright pixels in the picture area");
+        let app = h.state_mut();
+        let rest = app.session.rest_scene();
+        assert_eq!(rest.pbvr.ensembles, 3, "three ensembles accumulated at rest");
+        let shown = app.session.read_picture().unwrap().clone();
+        let (cpu, _) = pbvr_core::render(app.session.mesh(), &rest, &Default::default()).unwrap();
+        let (a, b) = (shown.to_rgb8(), cpu.to_rgb8());
+        let within = a
+            .chunks_exact(3)
+            .zip(b.chunks_exact(3))
+            .filter(|(p, q)| p.iter().zip(*q).all(|(s, t)| s.abs_diff(*t) <= 2))
+            .count();
+        let frac = within as f64 / (shown.width * shown.height) as f64;
+        assert!(frac >= 0.995, "the resident picture is {:.3} % within 2/255 of the CPU's", 100.0 * frac);
+    }
+
     #[test]
     fn the_window_paints_the_picture_through_wgpu() {
         let mut h = harness(1);

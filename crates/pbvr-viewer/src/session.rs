@@ -311,7 +311,10 @@ impl Session {
             self.knobs = k;
             self.ensembles = 1;
             self.dirty = false;
-            self.pending = if moving {
+            // A resident frame's counts are those of an earlier frame that came back: none yet
+            // at the start, when the measurement is left out.
+            let counted = !(stats.counts_late && stats.candidates == 0);
+            self.pending = if moving && counted {
                 Some((stats.candidates as f64, self.controller.subpixels(k.level, k.scale)))
             } else {
                 None
