@@ -5,7 +5,7 @@
 #   bash scripts/gpu_check.sh bundle          # here (cargo): build and pack everything into gpu_bundle/
 #   bash scripts/gpu_check.sh run [--quick]   # there, from the repository root: results in $OUT/gpu_check
 #
-# `bundle` builds the release binary and the GPU test binaries (golden vectors, agreement,
+# `bundle` builds the `pbvr` binary (the dev profile, optimised) and the GPU test binaries (golden vectors, agreement,
 # every view) once, strips them fully, and gzips them with the shared meshes beside the Vulkan
 # loader (libvulkan.so.1), the shared scenes and the inside/opaque bench scenes into gpu_bundle/
 # (git-ignored, at most 40 MiB: carry it to the machine). `run` needs only that folder and the
@@ -26,8 +26,10 @@ bundle() {
         export PATH="$HOME/.cargo/bin:$PATH"
     fi
     rm -rf "$B" && mkdir -p "$B/bin" "$B/lib" "$B/shared/scenes" "$B/shared/datasets" "$B/inside"
-    cargo build --release --locked -p pbvr-cli
-    # The test binaries (test profile, the one CI builds): their paths from cargo's JSON.
+    # The workspace's one build profile (dev: opt-level 2, what CI and the tests build), so the
+    # bundle costs no second build of the dependencies.
+    cargo build --locked -p pbvr-cli
+    # The test binaries (test profile, the same settings): their paths from cargo's JSON.
     local tests
     tests=$(cargo test --locked -p pbvr-gpu --no-run --message-format=json 2>/dev/null |
         python3 -c 'import json,sys
@@ -36,7 +38,7 @@ for l in sys.stdin:
     if m.get("reason") == "compiler-artifact" and m.get("executable") and m["target"]["name"] in ("golden", "agreement", "every_view"):
         print(m["target"]["name"], m["executable"])')
     local target="${CARGO_TARGET_DIR:-target}"
-    cp "$target/release/pbvr" "$B/bin/pbvr"
+    cp "$target/debug/pbvr" "$B/bin/pbvr"
     while read -r name exe; do cp "$exe" "$B/bin/test_$name"; done <<<"$tests"
     for f in "$B"/bin/*; do
         strip --strip-all "$f"
@@ -165,8 +167,9 @@ EOF
             python3 -c 'import json,sys; m = json.load(open(sys.argv[1])); print(sys.argv[1], m); sys.exit(0 if m["within_2"] >= 0.995 else "GPU vs CPU: within_2 %s < 0.995" % m["within_2"])' "$out/compare_${mode}.json" || return 1
         done
     }
-    step adapter "$pbvr" info --gpu --json
-    cp "$out/adapter.txt" "$out/info.json" 2>/dev/null
+    adapter() { "$pbvr" info --gpu --json >"$out/info.json" && cat "$out/info.json"; }
+    cpu_bench() { "$pbvr" bench "$@" --json >"$out/bench_rfa_paper_cpu.json"; }
+    step adapter adapter
     step test_golden "$u/bin/test_golden" --test-threads 1
     step test_agreement "$u/bin/test_agreement" --test-threads 1 --nocapture
     step test_every_view "$u/bin/test_every_view" --test-threads 1 --nocapture
@@ -178,8 +181,7 @@ EOF
     step bench_fighter_physical_16_gpu bench fighter_physical_16_gpu "$s/fighter.json" --backend gpu --mode physical --ensembles 16 --size "$size" --frames "$frames" --warmup "$warm"
     step bench_rfa_inside_gpu bench rfa_inside_gpu "$s/rfa_inside.json" --backend gpu --size "$small" --frames "$frames" --warmup "$warm"
     step bench_fighter_opaque_gpu bench fighter_opaque_gpu "$s/fighter_opaque.json" --backend gpu --size "$small" --frames "$frames" --warmup "$warm"
-    step bench_rfa_paper_cpu "$pbvr" bench "$s/rfa.json" --backend cpu --mode paper $parts --size "$size" --frames "$([ $quick = 1 ] && echo 2 || echo 5)" --warmup 1 --no-roofline --json
-    cp "$out/bench_rfa_paper_cpu.txt" "$out/bench_rfa_paper_cpu.json" 2>/dev/null
+    step bench_rfa_paper_cpu cpu_bench "$s/rfa.json" --backend cpu --mode paper $parts --size "$size" --frames "$([ $quick = 1 ] && echo 2 || echo 5)" --warmup 1 --no-roofline
     python3 - "$out" <<'EOF' >"$out/table.md"
 import json, sys, os
 out = sys.argv[1]

@@ -1,9 +1,10 @@
 // Per ensemble and band: generate + reject + project + splat (particle.rs: candidate), one
 // thread per candidate (ITEMS per thread) over a dispatch group's entries, dispatched
 // indirectly from the group's total. A workgroup's 256 * ITEMS candidates are consecutive:
-// one thread finds the workgroup's first entry by binary search in the offsets, the
-// workgroup loads the next 1024 offsets into workgroup memory, and each candidate finds its
-// entry there (a global search only when the workgroup spans more entries). Then the rule
+// one thread finds the workgroup's first and last entries by binary search in the offsets,
+// the workgroup loads the offsets of the entries between (at most 1024) into workgroup
+// memory, and each candidate finds its entry there in log2(span) steps (a global search only
+// when the workgroup spans more entries). Then the rule
 // in its order: hash -> fold -> scalar -> (paper/orthographic) acceptance -> position ->
 // near clip -> subpixel -> (perspective) acceptance -> on-screen -> key. A whole entry's
 // vertices are the projected points of its cell, a piece's are in the plan buffer. The key
@@ -29,6 +30,7 @@ const PER_WG: u32 = 1024u;
 var<workgroup> sh_off: array<u32, 1025>;
 var<workgroup> sh_first: u32;
 var<workgroup> sh_n: u32;
+var<workgroup> sh_span: u32;
 // Candidates | accepted << 11 | drawn << 22 of the workgroup (each at most 1024).
 var<workgroup> wg_stats: atomic<u32>;
 
@@ -56,12 +58,21 @@ fn splat_main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nw
     if (lid == 0u) {
         let n = atomicLoad(&counters[group_word(gp, G_ENTRIES)]);
         sh_n = n;
-        sh_first = locate(base, n);
+        let f = locate(base, n);
+        sh_first = f;
+        // The entries the workgroup's candidates span (at most PER_WG kept here).
+        let end = min(base + PER_WG, offsets[n]);
+        var span = 1u;
+        if (end > base + 1u) {
+            span = locate(end - 1u, n) - f + 1u;
+        }
+        sh_span = min(span, PER_WG);
         atomicStore(&wg_stats, 0u);
     }
     let n = workgroupUniformLoad(&sh_n);
     let first = workgroupUniformLoad(&sh_first);
-    for (var k = lid; k <= PER_WG; k += 256u) {
+    let span = workgroupUniformLoad(&sh_span);
+    for (var k = lid; k <= span; k += 256u) {
         let at = first + k;
         var o = 0xffffffffu;
         if (at <= n) {
@@ -71,7 +82,7 @@ fn splat_main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nw
     }
     workgroupBarrier();
     let total = offsets[n];
-    let last = sh_off[PER_WG];
+    let last = sh_off[span];
     let e = current_ensemble();
     var n_cand = 0u;
     var n_acc = 0u;
@@ -90,7 +101,7 @@ fn splat_main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nw
         if (j < last) {
             // The largest m with sh_off[m] <= j (sh_off[0] <= base <= j).
             var lo = 0u;
-            var hi = PER_WG - 1u;
+            var hi = span - 1u;
             while (lo < hi) {
                 let mid = (lo + hi + 1u) / 2u;
                 if (sh_off[mid] <= j) {
