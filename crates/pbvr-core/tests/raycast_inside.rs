@@ -151,7 +151,8 @@ fn reference(loc: &Locate, sc: &Scene, hole: bool) -> Vec<[f64; 3]> {
             }
             let (mut c, mut depth) = ([0.0f64; 3], 0.0f64);
             for (a, b) in parts {
-                if !(b > a) {
+                // Empty or NaN spans are skipped.
+                if b.partial_cmp(&a) != Some(std::cmp::Ordering::Greater) {
                     continue;
                 }
                 let n = ((b - a) / STEP).ceil() as usize;

@@ -87,7 +87,7 @@ impl Kept {
                     over.store(true, Ordering::Relaxed);
                     return part;
                 }
-                let (start, end) = (k as u64 * CHUNK, ((k as u64 + 1) * CHUNK).min(total));
+                let (start, end) = (k * CHUNK, ((k + 1) * CHUNK).min(total));
                 let mut i = offsets.partition_point(|&o| o <= start) - 1;
                 let mut at = start;
                 while at < end {
