@@ -133,9 +133,11 @@ EOF
         fi
         tail -n 2 "$out/$name.txt" | tee -a "$out/log.txt"
     }
-    local size=1200x800 frames=20 warm=3 many=50 small=600x400 parts=""
+    local size=1200x800 frames=20 warm=3 many=50 small=600x400 parts="" views=16
     if [ $quick = 1 ]; then
-        size=300x200 frames=2 warm=1 many=2 small=300x200 parts="--particles 2000000"
+        # The inside and opaque views draw every candidate on the device (docs/gpu.md: no
+        # stratified trees or occlusion culling there yet): 2 ensembles keep lavapipe's run short.
+        size=300x200 frames=2 warm=1 many=2 small=300x200 parts="--particles 2000000" views=2
     fi
     # bench NAME ARGS...: a GPU bench whose JSON goes to bench_NAME.json, its counters checked.
     bench() {
@@ -179,8 +181,8 @@ EOF
     step bench_rfa_physical_16_gpu bench rfa_physical_16_gpu "$s/rfa.json" --backend gpu --mode physical --ensembles 16 --size "$size" --frames "$frames" --warmup "$warm"
     step bench_fighter_paper_gpu bench fighter_paper_gpu "$s/fighter.json" --backend gpu --mode paper --particles "$([ $quick = 1 ] && echo 4000000 || echo 60000000)" --subpixel-level 3 --size "$size" --frames "$frames" --warmup "$warm"
     step bench_fighter_physical_16_gpu bench fighter_physical_16_gpu "$s/fighter.json" --backend gpu --mode physical --ensembles 16 --size "$size" --frames "$frames" --warmup "$warm"
-    step bench_rfa_inside_gpu bench rfa_inside_gpu "$s/rfa_inside.json" --backend gpu --size "$small" --frames "$frames" --warmup "$warm"
-    step bench_fighter_opaque_gpu bench fighter_opaque_gpu "$s/fighter_opaque.json" --backend gpu --size "$small" --frames "$frames" --warmup "$warm"
+    step bench_rfa_inside_gpu bench rfa_inside_gpu "$s/rfa_inside.json" --backend gpu --ensembles "$views" --size "$small" --frames "$frames" --warmup "$warm"
+    step bench_fighter_opaque_gpu bench fighter_opaque_gpu "$s/fighter_opaque.json" --backend gpu --ensembles "$views" --size "$small" --frames "$frames" --warmup "$warm"
     step bench_rfa_paper_cpu cpu_bench "$s/rfa.json" --backend cpu --mode paper $parts --size "$size" --frames "$([ $quick = 1 ] && echo 2 || echo 5)" --warmup 1 --no-roofline
     python3 - "$out" <<'EOF' >"$out/table.md"
 import json, sys, os
