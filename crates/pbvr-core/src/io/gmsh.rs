@@ -60,7 +60,12 @@ impl<'a> Cur<'a> {
     }
 
     fn left(&self) -> usize {
-        self.b.len() - self.pos
+        self.b.len().saturating_sub(self.pos)
+    }
+
+    /// Steps over one byte (the newline before binary data), never past the end.
+    fn skip_byte(&mut self) {
+        self.pos = (self.pos + 1).min(self.b.len());
     }
 
     /// Next whitespace-separated text token.
@@ -160,7 +165,7 @@ impl<'a> Cur<'a> {
     /// Skips to just after the line `$End<name>`.
     fn end(&mut self, name: &str) -> Result<()> {
         let pat = format!("$End{name}");
-        match memchr::memmem::find(&self.b[self.pos..], pat.as_bytes()) {
+        match memchr::memmem::find(self.b.get(self.pos..).unwrap_or_default(), pat.as_bytes()) {
             Some(p) => {
                 self.pos += p + pat.len();
                 Ok(())
@@ -221,6 +226,50 @@ struct Elems {
     entity: Vec<f64>,
 }
 
+/// Field values (all `$NodeData`/`$ElementData` fields kept together) allowed per byte of the
+/// file: a field given whole takes under one value per byte (an ASCII entry of k values is at
+/// least 2(k + 1) bytes, the nodes themselves 8 bytes each), so only files of many sparse
+/// blocks reach it.
+pub(crate) const FIELD_VALUES_PER_BYTE: usize = 4;
+
+/// The most field values a file of `len` bytes may make (see [`FIELD_VALUES_PER_BYTE`]).
+fn field_value_cap(len: usize) -> usize {
+    len.saturating_mul(FIELD_VALUES_PER_BYTE).saturating_add(1 << 16)
+}
+
+/// The data blocks' fields, the last block of a name kept, in the order of the blocks kept
+/// (a repeated name moves to the end), with their total count of values; each block costs
+/// O(1) (a file of many blocks was quadratic).
+#[derive(Default)]
+struct Fields {
+    slots: Vec<Option<RawField>>,
+    by_name: HashMap<String, usize>,
+    /// Values of the kept fields, all together.
+    values: usize,
+}
+
+impl Fields {
+    /// Values of the kept field `name` (0 when there is none).
+    fn len_of(&self, name: &str) -> usize {
+        self.by_name.get(name).and_then(|&i| self.slots[i].as_ref()).map_or(0, |f| f.values.len())
+    }
+
+    /// Keeps `f`, replacing the field of its name.
+    fn put(&mut self, f: RawField) {
+        if let Some(i) = self.by_name.insert(f.name.clone(), self.slots.len()) {
+            if let Some(old) = self.slots[i].take() {
+                self.values -= old.values.len();
+            }
+        }
+        self.values += f.values.len();
+        self.slots.push(Some(f));
+    }
+
+    fn into_vec(self) -> Vec<RawField> {
+        self.slots.into_iter().flatten().collect()
+    }
+}
+
 /// Reads a Gmsh file into a [`RawMesh`] and a format description.
 pub fn read(file: &str, bytes: &[u8]) -> Result<(RawMesh, String)> {
     let mut c = Cur { b: bytes, pos: 0, file, binary: false, swap: false, section: "MeshFormat" };
@@ -244,9 +293,9 @@ pub fn read(file: &str, bytes: &[u8]) -> Result<(RawMesh, String)> {
         }
         // Skip the newline, then the endianness check integer 1.
         if c.pos < bytes.len() && bytes[c.pos] == b'\r' {
-            c.pos += 1;
+            c.skip_byte();
         }
-        c.pos += 1;
+        c.skip_byte();
         c.binary = true;
         let one = c.raw::<4>()?;
         if i32::from_le_bytes(one) == 1 {
@@ -261,8 +310,8 @@ pub fn read(file: &str, bytes: &[u8]) -> Result<(RawMesh, String)> {
     let mut node_tags: Vec<i64> = Vec::new();
     let mut tags: Option<Tags> = None;
     let mut elems: Option<Elems> = None;
-    let mut point_fields: Vec<RawField> = Vec::new();
-    let mut cell_fields: Vec<RawField> = Vec::new();
+    let mut point_fields = Fields::default();
+    let mut cell_fields = Fields::default();
     let mut elem_map: Option<HashMap<i64, usize>> = None;
     loop {
         let saved_binary = c.binary;
@@ -276,16 +325,20 @@ pub fn read(file: &str, bytes: &[u8]) -> Result<(RawMesh, String)> {
         if c.binary && v4 && (name == "$Nodes" || name == "$Elements") {
             // Binary 4.1 headers follow the section line directly.
             if bytes.get(c.pos) == Some(&b'\r') {
-                c.pos += 1;
+                c.skip_byte();
             }
-            c.pos += 1;
+            c.skip_byte();
         }
         let Some(sec) = name.strip_prefix('$') else {
-            return Err(c.err(format!("expected a $Section, found '{}'", &name[..name.len().min(40)])));
+            let shown: String = name.chars().take(40).collect();
+            return Err(c.err(format!("expected a $Section, found '{shown}'")));
         };
         match sec {
             "Nodes" => {
                 c.section = "Nodes";
+                if tags.is_some() {
+                    return Err(c.err("a second $Nodes section (one is allowed)"));
+                }
                 let pts = if v4 { nodes41(&mut c, &mut node_tags)? } else { nodes22(&mut c, &mut node_tags)? };
                 raw.points = pts;
                 tags = Some(Tags::build(&node_tags));
@@ -293,6 +346,9 @@ pub fn read(file: &str, bytes: &[u8]) -> Result<(RawMesh, String)> {
             }
             "Elements" => {
                 c.section = "Elements";
+                if elems.is_some() {
+                    return Err(c.err("a second $Elements section (one is allowed)"));
+                }
                 let e = if v4 { elements41(&mut c)? } else { elements22(&mut c)? };
                 let t = tags.as_ref().ok_or_else(|| c.err("$Elements before $Nodes"))?;
                 let mut conn = Vec::with_capacity(e.conn_tags.len());
@@ -328,14 +384,28 @@ pub fn read(file: &str, bytes: &[u8]) -> Result<(RawMesh, String)> {
                     let m = &*m;
                     (e.types.len(), Box::new(move |tag| m.get(&tag).copied()))
                 };
-                let mut values = vec![f64::NAN; n.checked_mul(comps).ok_or_else(|| c.err("count overflow"))?];
+                let want = n.checked_mul(comps).ok_or_else(|| c.err("count overflow"))?;
+                // A block of a few entries still makes a whole field (NaN where it says
+                // nothing): bound what all kept fields take by the file's size, checked
+                // before allocating (a full field takes less than one value per file byte).
+                let list = if sec == "NodeData" { &point_fields } else { &cell_fields };
+                // (A block replaces the kept field of its name.)
+                let kept = point_fields.values + cell_fields.values - list.len_of(&fname);
+                let cap = field_value_cap(bytes.len());
+                if kept.saturating_add(want) > cap {
+                    return Err(c.err(format!(
+                        "{sec} '{fname}': the data blocks make fields of {} values in all, more than the {cap} \
+                         this file's size allows ({FIELD_VALUES_PER_BYTE} per byte)",
+                        kept.saturating_add(want)
+                    )));
+                }
+                let mut values = vec![f64::NAN; want];
                 for (tag, vals) in entries.chunks_exact(comps + 1).map(|ch| (ch[0] as i64, &ch[1..])) {
                     let i = lookup(tag).ok_or_else(|| c.err(format!("{sec} '{fname}' names undefined tag {tag}")))?;
                     values[i * comps..(i + 1) * comps].copy_from_slice(vals);
                 }
                 let list = if sec == "NodeData" { &mut point_fields } else { &mut cell_fields };
-                list.retain(|f| f.name != fname);
-                list.push(RawField { name: fname, components: comps, values });
+                list.put(RawField { name: fname, components: comps, values });
                 c.end(sec)?;
             }
             other => {
@@ -348,8 +418,8 @@ pub fn read(file: &str, bytes: &[u8]) -> Result<(RawMesh, String)> {
         return Err(c.err("missing section: no $Nodes"));
     }
     let e = elems.ok_or_else(|| c.err("missing section: no $Elements"))?;
-    raw.point_fields = point_fields;
-    raw.cell_fields = cell_fields;
+    raw.point_fields = point_fields.into_vec();
+    raw.cell_fields = cell_fields.into_vec();
     raw.cell_fields.push(RawField { name: "gmsh:geometrical".into(), components: 1, values: e.entity });
     let fmt = format!("Gmsh MSH {ver} {}", if ft == 1 { "binary" } else { "ASCII" });
     Ok((raw, fmt))
@@ -362,7 +432,7 @@ fn nodes22(c: &mut Cur, node_tags: &mut Vec<i64>) -> Result<Vec<[f64; 3]>> {
     c.binary = bin;
     let n = c.count(n, "nodes", if bin { 28 } else { 8 })?;
     if bin {
-        c.pos += 1;
+        c.skip_byte();
     }
     let mut pts = Vec::with_capacity(n);
     node_tags.reserve(n);
@@ -424,7 +494,7 @@ fn elements22(c: &mut Cur) -> Result<Elems> {
     c.binary = bin;
     let n = c.count(n, "elements", if bin { 12 } else { 6 })?;
     if bin {
-        c.pos += 1;
+        c.skip_byte();
     }
     let mut e = Elems {
         types: Vec::with_capacity(n),
@@ -566,7 +636,7 @@ fn data_block(c: &mut Cur) -> Result<(String, usize, Vec<f64>)> {
     let n = c.count(ints[2], "values", if bin { 4 + 8 * comps } else { 2 * (comps + 1) })?;
     c.binary = bin;
     if bin {
-        c.pos += 1;
+        c.skip_byte();
     }
     let mut v = Vec::with_capacity(n * (comps + 1));
     for _ in 0..n {

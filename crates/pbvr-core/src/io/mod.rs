@@ -163,6 +163,22 @@ impl FileBytes {
     }
 }
 
+/// Reads a file that another file names (a `.pvtu`'s piece, a `.pvd`'s dataset): it must be
+/// a regular file, and no more than the size it has when opened is read, so a name such as
+/// `/dev/zero` or a pipe is refused instead of read without end.
+pub(crate) fn read_linked(path: &Path) -> Result<Vec<u8>> {
+    let io_err = |e| Error::Io { path: path.to_path_buf(), source: e };
+    let f = std::fs::File::open(path).map_err(io_err)?;
+    let meta = f.metadata().map_err(io_err)?;
+    if !meta.is_file() {
+        return Err(Error::Refused(format!("{}: not a regular file (a piece or dataset must be one)", path.display())));
+    }
+    let len = meta.len();
+    let mut v = Vec::with_capacity(usize::try_from(len).unwrap_or(0).min(1 << 30));
+    std::io::Read::read_to_end(&mut std::io::Read::take(f, len), &mut v).map_err(io_err)?;
+    Ok(v)
+}
+
 /// The piece files of a `.pvtu`, in order (a distributed renderer deals them to ranks).
 pub fn pvtu_pieces(path: &Path) -> Result<Vec<std::path::PathBuf>> {
     let bytes = std::fs::read(path).map_err(|e| Error::Io { path: path.to_path_buf(), source: e })?;
@@ -208,7 +224,7 @@ pub fn load_bytes(path: &Path, bytes: &[u8], progress: &dyn Fn(f64)) -> Result<L
         Format::Pvd => {
             let series = vtu::read_pvd(path, bytes)?;
             let first = &series[0].1;
-            let b = std::fs::read(first).map_err(|e| Error::Io { path: first.clone(), source: e })?;
+            let b = read_linked(first)?;
             if detect(first, &b) == Some(Format::Pvd) {
                 return Err(Error::parse(&file, "DataSet", "a .pvd that lists a .pvd"));
             }

@@ -744,6 +744,17 @@ pub(crate) fn build(a: Checked) -> Result<Loaded> {
         (tets, volumes, total, inverted, degenerate) = (t, vol, tot, inv, deg);
         source = if identity { None } else { Some(src) };
     }
+    // Volumes are kept as f32: a tetrahedron of f32 coordinates can measure past f32's range
+    // (its edges near 1e38), which no density could use.
+    if let Some(t) = volumes.iter().position(|v| !v.is_finite()) {
+        let cell = source.as_ref().map_or(t, |s| s[t] as usize);
+        return Err(bad(
+            "Cells",
+            format!(
+                "cell {cell}: its volume overflows f32 (coordinates near ±3.4e38); scale the mesh down, e.g. to metres"
+            ),
+        ));
+    }
     // Fields.
     let mut fields = Vec::with_capacity(a.point_fields.len() + a.cell_fields.len());
     for f in a.point_fields {
@@ -765,14 +776,12 @@ pub(crate) fn build(a: Checked) -> Result<Loaded> {
         cell_ids = Some(global_ids(&file, f, source, &types_of(types, source))?);
         notes.push(format!("global cell ids from cell data '{CELL_ID_FIELD}'"));
     }
+    // (A set: a file of many arrays made this test quadratic.)
+    let point_names: std::collections::HashSet<String> = fields.iter().map(|p| p.name.clone()).collect();
     for f in a.cell_fields.iter().filter(|f| f.name != CELL_ID_FIELD) {
         check_len(&file, "CellData", &f.name, f.components, f.values.len(), ncells)?;
         let c = f.components;
-        let name = if fields.iter().any(|p| p.location == Location::Point && p.name == f.name) {
-            format!("{} (cell)", f.name)
-        } else {
-            f.name.clone()
-        };
+        let name = if point_names.contains(&f.name) { format!("{} (cell)", f.name) } else { f.name.clone() };
         // min/max/nonfinite over the original cells, as in the file; values per tetrahedron.
         let mut field = Field::from_f64(&name, Location::Cell, c, &f.values);
         if source.len() != ncells || source.iter().enumerate().any(|(i, &s)| s as usize != i) {

@@ -63,6 +63,26 @@ fn line_of(bytes: &[u8], pos: usize) -> usize {
     memchr::memchr_iter(b'\n', &bytes[..pos.min(bytes.len())]).count() + 1
 }
 
+/// Line numbers of positions met in increasing order, each newline counted once (a line
+/// number per array found by [`line_of`] alone was quadratic in a file of many arrays).
+#[derive(Default)]
+struct Lines {
+    pos: usize,
+    newlines: usize,
+}
+
+impl Lines {
+    fn at(&mut self, bytes: &[u8], pos: usize) -> usize {
+        let pos = pos.min(bytes.len());
+        if pos < self.pos {
+            return line_of(bytes, pos);
+        }
+        self.newlines += memchr::memchr_iter(b'\n', &bytes[self.pos..pos]).count();
+        self.pos = pos;
+        self.newlines + 1
+    }
+}
+
 /// Parses the XML part (everything before `<AppendedData`).
 fn parse_doc(file: &str, xml: &[u8]) -> Result<Doc> {
     let perr = |line: usize, msg: String| Error::Parse {
@@ -78,6 +98,7 @@ fn parse_doc(file: &str, xml: &[u8]) -> Result<Doc> {
     let mut root_seen = false;
     let mut current: Option<ArrayMeta> = None;
     let mut buf = Vec::new();
+    let mut lines = Lines::default();
     loop {
         let pos = r.buffer_position() as usize;
         let ev = match r.read_event_into(&mut buf) {
@@ -158,7 +179,7 @@ fn parse_doc(file: &str, xml: &[u8]) -> Result<Doc> {
                                 format: attr(e, b"format").unwrap_or_else(|| "ascii".into()),
                                 offset,
                                 text: Vec::new(),
-                                line: line_of(xml, pos),
+                                line: lines.at(xml, pos),
                             };
                             if empty {
                                 place(&mut doc, &stack, meta);
@@ -251,6 +272,10 @@ struct Ctx<'a> {
     file_len: usize,
     /// Sorted offsets of all appended arrays (to delimit base64 runs).
     offsets: Vec<usize>,
+    /// Bytes of the appended section the arrays read so far took: at most the section's
+    /// length, so arrays that share or overlap their bytes cannot decode one payload many
+    /// times (each array's output is bounded by its own bytes, so the file's by its size).
+    claimed: std::cell::Cell<usize>,
 }
 
 /// Decoded values.
@@ -260,6 +285,23 @@ enum Vals {
 }
 
 impl Ctx<'_> {
+    /// Counts `n` more bytes of the appended section as read by array `m`.
+    fn claim(&self, m: &ArrayMeta, n: usize) -> Result<()> {
+        let total = self.claimed.get().saturating_add(n);
+        if total > self.appended.len() {
+            return Err(self.err(
+                m,
+                format!(
+                    "appended arrays overlap: they take {total} bytes of a {}-byte appended section \
+                     (each offset must start an array of its own)",
+                    self.appended.len()
+                ),
+            ));
+        }
+        self.claimed.set(total);
+        Ok(())
+    }
+
     fn err(&self, m: &ArrayMeta, msg: String) -> Error {
         Error::Parse {
             file: self.file.to_string(),
@@ -286,20 +328,20 @@ impl Ctx<'_> {
         usize::try_from(v).map_err(|_| self.err(m, format!("header value {v} too large")))
     }
 
-    /// Binary payload (header + data, possibly compressed) → raw data bytes,
-    /// expecting `want` bytes.
-    fn unpack(&self, m: &ArrayMeta, b: &[u8], want: usize) -> Result<Vec<u8>> {
-        let h = if self.doc.header64 { 8 } else { 4 };
+    /// Binary payload (header + data, possibly compressed) → raw data bytes, expecting `want`
+    /// bytes, and how many bytes of `b` the payload took.
+    fn unpack(&self, m: &ArrayMeta, b: &[u8], want: usize) -> Result<(Vec<u8>, usize)> {
+        let h: usize = if self.doc.header64 { 8 } else { 4 };
         match self.doc.compressor.as_deref() {
             None => {
                 let n = self.read_uint(m, b, 0)?;
                 if n != want {
                     return Err(self.err(m, format!("wrong array length: holds {n} bytes, expected {want}")));
                 }
-                let d = b.get(h..h + n).ok_or_else(|| {
+                let d = b.get(h..h.saturating_add(n)).ok_or_else(|| {
                     self.err(m, format!("truncated: {n} bytes announced, {} present", b.len().saturating_sub(h)))
                 })?;
-                Ok(d.to_vec())
+                Ok((d.to_vec(), h + n))
             }
             Some(c) => {
                 let codec = Codec::from_vtk(c).ok_or_else(|| {
@@ -353,7 +395,7 @@ impl Ctx<'_> {
                 let jobs: Vec<(&mut [u8], &[u8])> =
                     out.chunks_mut(bs.max(1)).zip(starts.iter().zip(&csz).map(|(&s, &c)| &b[s..s + c])).collect();
                 jobs.into_par_iter().try_for_each(|(dst, src)| codec.decode(src, dst)).map_err(|e| self.err(m, e))?;
-                Ok(out)
+                Ok((out, at))
             }
         }
     }
@@ -408,7 +450,7 @@ impl Ctx<'_> {
             }
             "binary" => {
                 let raw = b64(&m.text).map_err(|e| self.err(m, e))?;
-                self.unpack(m, &raw, want)?
+                self.unpack(m, &raw, want)?.0
             }
             "appended" => {
                 let off = m.offset.ok_or_else(|| self.err(m, "appended array without offset".into()))?;
@@ -416,16 +458,19 @@ impl Ctx<'_> {
                     return Err(self.err(m, format!("truncated: offset {off} past the appended data")));
                 }
                 if self.doc.appended_raw {
-                    self.unpack(m, &self.appended[off..], want)?
+                    let (v, took) = self.unpack(m, &self.appended[off..], want)?;
+                    self.claim(m, took)?;
+                    v
                 } else {
-                    let end =
-                        self.offsets.iter().copied().find(|&o| o > off).unwrap_or(usize::MAX).min(self.appended.len());
+                    let next = self.offsets.partition_point(|&o| o <= off);
+                    let end = self.offsets.get(next).copied().unwrap_or(usize::MAX).min(self.appended.len());
                     let mut run = &self.appended[off..end];
                     if let Some(p) = memchr::memmem::find(run, b"</AppendedData") {
                         run = &run[..p];
                     }
+                    self.claim(m, run.len())?;
                     let raw = b64(run).map_err(|e| self.err(m, e))?;
-                    self.unpack(m, &raw, want)?
+                    self.unpack(m, &raw, want)?.0
                 }
             }
             f => return Err(self.err(m, format!("unknown format '{f}'"))),
@@ -491,7 +536,7 @@ pub fn read_vtu_bytes(file: &str, bytes: &[u8], progress: &dyn Fn(f64)) -> Resul
         .collect();
     offsets.sort_unstable();
     offsets.dedup();
-    let ctx = Ctx { file, doc: &doc, appended, file_len: bytes.len(), offsets };
+    let ctx = Ctx { file, doc: &doc, appended, file_len: bytes.len(), offsets, claimed: Default::default() };
     let mut out = RawMesh { file: file.to_string(), ..RawMesh::default() };
     let np_total = doc.pieces.len();
     for (pi, p) in doc.pieces.iter().enumerate() {
@@ -675,7 +720,7 @@ pub fn read_pvtu_pieces(
     let mut out = RawMesh { file: file.clone(), ..RawMesh::default() };
     let n = chosen.len();
     for (i, pp) in chosen.iter().enumerate() {
-        let b = std::fs::read(pp).map_err(|e| Error::Io { path: pp.clone(), source: e })?;
+        let b = super::read_linked(pp)?;
         let part = read_vtu_bytes(&pp.display().to_string(), &b, &|_| {})?;
         merge(&mut out, part, &file)?;
         progress((i + 1) as f64 / n.max(1) as f64 * 0.6);
@@ -697,6 +742,11 @@ pub fn read_pvd(path: &Path, bytes: &[u8]) -> Result<Vec<(f64, PathBuf)>> {
     let dir = path.parent().unwrap_or(Path::new("."));
     Ok(doc.datasets.into_iter().map(|(t, f)| (t, dir.join(f))).collect())
 }
+
+/// Most memory one xz stream's decoder may take (its dictionary: VTK writes level 5 by
+/// default, an 8 MiB dictionary; `xz -9e` takes 64 MiB): a block declaring more is refused
+/// before the decoder allocates it.
+const LZMA_MEMLIMIT: u64 = 256 << 20;
 
 /// The block codecs of VTK's XML writers (`compressor=` attribute); every block is
 /// decoded on its own, in parallel.
@@ -752,8 +802,8 @@ impl Codec {
             }
             Codec::Lz4 => lz4_flex::block::decompress_into(src, dst).map_err(|e| format!("bad lz4: {e}"))?,
             Codec::Lzma => {
-                let mut s =
-                    liblzma::stream::Stream::new_stream_decoder(u64::MAX, 0).map_err(|e| format!("bad lzma: {e}"))?;
+                let mut s = liblzma::stream::Stream::new_stream_decoder(LZMA_MEMLIMIT, 0)
+                    .map_err(|e| format!("bad lzma: {e}"))?;
                 match s.process(src, dst, liblzma::stream::Action::Finish) {
                     Ok(liblzma::stream::Status::StreamEnd) => s.total_out() as usize,
                     Ok(_) => return Err(format!("bad lzma: block decodes past {} bytes or ends early", dst.len())),

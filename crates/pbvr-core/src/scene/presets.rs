@@ -402,10 +402,24 @@ pub fn parse_paraview(text: &str, file: &str) -> Result<Vec<Preset>> {
     Ok(out)
 }
 
-/// Reads a ParaView colormap preset file (see [`parse_paraview`]).
+/// Largest preset file read, bytes (ParaView's own list of every preset is under 1 MiB).
+pub const MAX_PRESET_FILE_BYTES: u64 = 64 << 20;
+
+/// Reads a ParaView colormap preset file (see [`parse_paraview`]): a regular file of at most
+/// [`MAX_PRESET_FILE_BYTES`] (a scene may name any path; `/dev/zero` is refused, not read).
 pub fn load_paraview(path: &Path) -> Result<Vec<Preset>> {
-    let text = std::fs::read_to_string(path).map_err(|e| Error::Io { path: path.to_path_buf(), source: e })?;
-    parse_paraview(&text, &path.display().to_string())
+    let file = path.display().to_string();
+    let len = std::fs::metadata(path).map_err(|e| Error::Io { path: path.to_path_buf(), source: e })?.len();
+    if len > MAX_PRESET_FILE_BYTES {
+        return Err(Error::parse(
+            &file,
+            "(file)",
+            format!("{len} bytes, more than a preset file may be ({MAX_PRESET_FILE_BYTES})"),
+        ));
+    }
+    let bytes = crate::io::read_linked(path)?;
+    let text = String::from_utf8(bytes).map_err(|_| Error::parse(&file, "(file)", "not UTF-8 text"))?;
+    parse_paraview(&text, &file)
 }
 
 #[cfg(test)]

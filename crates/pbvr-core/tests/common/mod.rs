@@ -1,7 +1,9 @@
-//! Helpers shared by the render-level test files: generated slab meshes, scenes
+//! Helpers shared by the test files: generated slab meshes, scenes
 //! around a camera, flat transfer functions and window means of a picture; a small
-//! deterministic random generator for the reader tests.
+//! deterministic random generator for the reader tests; a counting allocator ([`alloc`]).
 #![allow(dead_code)] // each test file uses its own subset
+
+pub mod alloc;
 
 use glam::DVec3;
 use pbvr_core::generate::Block;
