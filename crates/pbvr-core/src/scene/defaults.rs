@@ -79,7 +79,8 @@ impl SceneSpec {
     /// Completes the scene from `mesh` (whose file held `cells_in_file` cells):
     /// every missing block or key takes its default (docs/scene.md). `size`
     /// (`--size`) stands in for a missing `image` block, or overrides its size.
-    /// Returns the scene and a list of the defaults taken, in words.
+    /// Returns the scene and a list of the defaults taken, in words; refused when the scene
+    /// asks more than [`crate::limits::check_scene`] allows.
     pub fn complete(
         &self,
         mesh: &Mesh,
@@ -166,6 +167,9 @@ impl SceneSpec {
             transfer_function,
             pbvr: self.pbvr.clone(),
         };
+        // Every front end completes its scene here: the limits (buffer sizes included) are
+        // checked before any buffer is made.
+        crate::limits::check_scene(&scene)?;
         Ok((scene, taken))
     }
 }

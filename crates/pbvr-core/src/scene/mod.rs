@@ -287,7 +287,8 @@ impl SceneSpec {
         Ok(spec)
     }
 
-    /// Requires every block and key a mesh-free scene needs, and builds it.
+    /// Requires every block and key a mesh-free scene needs, and builds it (checked against
+    /// [`limits::check_scene`]).
     pub fn into_complete(self) -> Result<Scene> {
         let field = self.field.ok_or_else(|| Error::scene("field", "missing"))?;
         let im = self.image.ok_or_else(|| Error::scene("image", "missing"))?;
@@ -311,7 +312,10 @@ impl SceneSpec {
         })?;
         let camera = Camera::new(c.position, c.focal_point, c.view_up, c.projection, im.width, im.height)?;
         let transfer_function = TransferFunction::new(range, rgb, opacity, ud)?;
-        Ok(Scene { mesh: self.mesh, field, camera, background: im.background, transfer_function, pbvr: self.pbvr })
+        let scene =
+            Scene { mesh: self.mesh, field, camera, background: im.background, transfer_function, pbvr: self.pbvr };
+        limits::check_scene(&scene)?;
+        Ok(scene)
     }
 
     /// Parses scene JSON, every block optional (`mesh` too: left out for a mesh given in

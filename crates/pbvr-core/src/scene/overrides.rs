@@ -39,14 +39,16 @@ fn check<T: PartialOrd + std::fmt::Display + Copy>(name: &str, v: T, lo: T, hi: 
 }
 
 impl Overrides {
-    /// Applies the overrides to `scene` (knobs and size; the view angle or parallel scale is kept).
+    /// Applies the overrides to `scene` (knobs and size; the view angle or parallel scale is
+    /// kept), then checks the result against [`limits::check_scene`] (the buffers' sizes
+    /// too), so a front end refuses it before anything is allocated.
     pub fn apply(&self, scene: &mut Scene) -> Result<()> {
         self.apply_settings(&mut scene.pbvr)?;
         if let Some((w, h)) = self.checked_size()? {
             let c = scene.camera;
             scene.camera = Camera::new(c.position, c.focal_point, c.view_up, c.projection, w, h)?;
         }
-        Ok(())
+        limits::check_scene(scene)
     }
 
     /// The size override, checked against [`limits::MAX_IMAGE_SIDE`] (for a scene still to be
