@@ -1,9 +1,11 @@
 //! Helpers shared by the test files: generated slab meshes, scenes
 //! around a camera, flat transfer functions and window means of a picture; a small
-//! deterministic random generator for the reader tests; a counting allocator ([`alloc`]).
+//! deterministic random generator for the reader tests; a counting allocator ([`alloc`])
+//! and the soak's random scenes ([`soak`]).
 #![allow(dead_code)] // each test file uses its own subset
 
 pub mod alloc;
+pub mod soak;
 
 use glam::DVec3;
 use pbvr_core::generate::Block;
