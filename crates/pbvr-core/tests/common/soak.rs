@@ -28,19 +28,36 @@ pub fn frames(default: usize, least: usize) -> usize {
 /// The meshes and the random stream the scenes are drawn from.
 pub struct Scenes {
     state: u64,
+    /// Most layers a scene asks for (3, or a backend's own limit below that).
+    max_layers: u32,
+    /// Every camera sees the whole mesh (see [`Scenes::for_gpu`]).
+    whole_in_view: bool,
     /// Blocks of a few dozen to a few thousand tetrahedra with analytic fields (`linear`,
     /// `gaussians`).
     pub meshes: Vec<Mesh>,
 }
 
 impl Scenes {
-    /// Three block meshes and a stream seeded with `seed`.
+    /// Three block meshes and a stream seeded with `seed`, scenes of up to 3 layers.
     pub fn new(seed: u64) -> Scenes {
+        Scenes::build(seed, 3, false)
+    }
+
+    /// [`Scenes::new`] for the GPU backend: at most `max_layers` layers (its
+    /// `Capabilities::max_layers`: it draws one), every camera a perspective one far enough
+    /// to see the whole mesh, and paper mode only (the GPU draws no cell split against the
+    /// view frustum, which physical mode does). The random draws are
+    /// the same as [`Scenes::new`]'s; only those scenes are changed.
+    pub fn for_gpu(seed: u64, max_layers: u32) -> Scenes {
+        Scenes::build(seed, max_layers, true)
+    }
+
+    fn build(seed: u64, max_layers: u32, whole_in_view: bool) -> Scenes {
         let meshes = [40, 300, 1500]
             .iter()
             .map(|&n| Block::with_cells(n).unwrap().build(&["linear", "gaussians"]).unwrap())
             .collect();
-        Scenes { state: seed | 1, meshes }
+        Scenes { state: seed | 1, max_layers: max_layers.clamp(1, 3), whole_in_view, meshes }
     }
 
     fn next_u64(&mut self) -> u64 {
@@ -71,27 +88,46 @@ impl Scenes {
         let c = DVec3::from(b.center());
         let r = 0.5 * b.diagonal();
         let (az, el) = (self.unit() * std::f64::consts::TAU, (self.unit() - 0.5) * 2.5);
-        let dist = r * (1.5 + 3.0 * self.unit());
-        let eye = c + dist * DVec3::new(az.cos() * el.cos(), az.sin() * el.cos(), el.sin());
+        let mut dist = r * (1.5 + 3.0 * self.unit());
         let (w, h) = if first { (96, 72) } else { (8 + self.below(88) as u32, 8 + self.below(64) as u32) };
-        let projection = if self.below(4) == 0 {
+        let mut projection = if self.below(4) == 0 {
             Projection::Orthographic { parallel_scale: r * (0.5 + self.unit()) }
         } else {
             Projection::Perspective { view_angle: 15.0 + 50.0 * self.unit() }
         };
+        if self.whole_in_view {
+            // The mesh's bounding sphere inside the view, with a margin, and far enough that no
+            // cell spans more than `clip::DEPTH_RATIO` (1.5) of view depths (a cell is at most
+            // 2r deep, its near depth at least dist - r: dist >= 5r): no cell is split against
+            // the view frustum, which the GPU does not draw.
+            dist = dist.max(5.5 * r);
+            let narrow = (h as f64 / w as f64).max(1.0);
+            // Perspective only: orthographic views of these meshes still had cells split in
+            // physical mode on the GPU.
+            let angle = match projection {
+                Projection::Perspective { view_angle } => view_angle,
+                Projection::Orthographic { .. } => 30.0,
+            };
+            projection = Projection::Perspective { view_angle: angle };
+            let half = (0.5 * angle.to_radians()).tan() / narrow;
+            dist = dist.max(1.2 * r * (1.0 + half * half).sqrt() / half);
+        }
+        let eye = c + dist * DVec3::new(az.cos() * el.cos(), az.sin() * el.cos(), el.sin());
         let camera = Camera::new(eye, c, DVec3::Z, projection, w, h).unwrap();
         let k = 2 + self.below(4);
         let x = |i: usize| lo + (hi - lo) * i as f64 / (k - 1) as f64;
         let rgb = (0..k).map(|i| (x(i), [self.unit(), self.unit(), self.unit()])).collect();
         let op = (0..k).map(|i| (x(i), self.unit())).collect();
         let tf = TransferFunction::new([lo, hi], rgb, op, r * (0.02 + 0.3 * self.unit())).unwrap();
-        let paper = self.below(2) == 0;
+        // (Paper mode only on the GPU: physical mode splits cells against the view frustum,
+        // which the GPU does not draw, even for these views of the whole mesh.)
+        let paper = self.below(2) == 0 || self.whole_in_view;
         let pbvr = PbvrSettings {
             particles: paper.then(|| if first { 60_000 } else { 2_000 + self.below(40_000) as u64 }),
             subpixel_level: if first { 3 } else { 1 + self.below(3) as u32 },
             seed: self.next_u64() as u32,
             ensembles: if first { 2 } else { 1 + self.below(2) as u32 },
-            layers: if first { 3 } else { 1 + self.below(3) as u32 },
+            layers: if first { self.max_layers } else { 1 + self.below(self.max_layers as usize) as u32 },
             depth_enhancement: self.below(3) == 0,
             mode: Some(if paper { Mode::Paper } else { Mode::Physical }),
             ..PbvrSettings::default()
