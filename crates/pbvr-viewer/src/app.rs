@@ -81,8 +81,13 @@ struct Scripted {
     /// Frames drawn so far.
     frame: u64,
     log: Option<std::io::BufWriter<std::fs::File>>,
-    /// The record of the last frame, waiting for its measured time.
-    pending: Option<(u64, StepInfo)>,
+    /// The record of the last frame, waiting for its measured time, and the soak edit made
+    /// before it.
+    pending: Option<(u64, StepInfo, Option<String>)>,
+    /// The soak edit made before the frame being drawn.
+    edit: Option<String>,
+    /// The scene's own image size (a soak's resizes switch between it and a smaller one).
+    base: (u32, u32),
 }
 
 /// The viewer application.
@@ -231,7 +236,8 @@ pub fn run_window(start: Start) -> Result<()> {
         None => None,
     };
     let Start { volume, scene, rest, backend, budget_ms, max_ensembles, window, script } = start;
-    let scripted = script.map(|script| Scripted { script, frame: 0, log, pending: None });
+    let base = (scene.camera.width, scene.camera.height);
+    let scripted = script.map(|script| Scripted { script, frame: 0, log, pending: None, edit: None, base });
     let (w, h) = (scene.camera.width as f32, scene.camera.height as f32);
     let window = window.map_or_else(|| default_window(w, h), |(a, b)| [a as f32, b as f32]);
     let title = format!("pbvr view — {}", scene.mesh.as_deref().map(|p| p.display().to_string()).unwrap_or_default());
@@ -376,9 +382,9 @@ impl ViewerApp {
     fn script_frame(&mut self, ctx: &egui::Context, measured_ms: Option<f64>) -> Option<bool> {
         let sc = self.scripted.as_mut()?;
         let backend = self.session.backend_name();
-        if let (Some((n, info)), Some(ms)) = (sc.pending.take(), measured_ms) {
+        if let (Some((n, info, edit)), Some(ms)) = (sc.pending.take(), measured_ms) {
             if let Some(log) = &mut sc.log {
-                let line = serde_json::json!({
+                let mut line = serde_json::json!({
                     "frame": n,
                     "ms": ms,
                     "particles": info.stats.as_ref().map(|s| s.candidates).unwrap_or(0),
@@ -389,7 +395,12 @@ impl ViewerApp {
                     "rest": info.rest,
                     "backend": backend,
                 });
-                let _ = writeln!(log, "{line}");
+                if sc.script.soak_every.is_some() {
+                    line["rss_mb"] = serde_json::json!(crate::script::resident_bytes().map(|b| b as f64 / 1048576.0));
+                    line["edit"] = serde_json::json!(edit);
+                }
+                // Flushed line by line: the log can be watched while the viewer runs.
+                let _ = writeln!(log, "{line}").and_then(|_| log.flush());
             }
         }
         let total = sc.script.frames + sc.script.rest_frames;
@@ -431,6 +442,20 @@ impl ViewerApp {
         if moving && sc.script.orbit_deg != 0.0 {
             self.session.scene.camera = camera_ops::azimuth(&self.session.scene.camera, sc.script.orbit_deg);
         }
+        if let Some((edit, k)) = sc.script.soak_edit(sc.frame) {
+            let base = sc.base;
+            match crate::script::apply_soak(&mut self.session, edit, k, base) {
+                Ok((what, window)) => {
+                    if let Some(sc) = self.scripted.as_mut() {
+                        sc.edit = Some(format!("{}: {what}", edit.name()));
+                    }
+                    if let Some([w, h]) = window {
+                        ctx.send_viewport_cmd(egui::ViewportCommand::InnerSize(Vec2::new(w, h)));
+                    }
+                }
+                Err(e) => self.fail(ctx, format!("soak edit {}: {e:#}", edit.name())),
+            }
+        }
         Some(moving)
     }
 
@@ -439,7 +464,7 @@ impl ViewerApp {
         let Some(sc) = self.scripted.as_mut() else { return };
         let n = sc.frame;
         sc.frame += 1;
-        sc.pending = Some((n, info.clone()));
+        sc.pending = Some((n, info.clone(), sc.edit.take()));
         let end_of_motion = sc.script.frames > 0 && n + 1 == sc.script.frames;
         if let Some(d) = sc.script.screenshot_dir.clone() {
             if n % SCREENSHOT_EVERY == 0 || end_of_motion {

@@ -173,6 +173,11 @@ impl Controller {
         c
     }
 
+    /// Changes the scene image size (a resize): the knobs and the cost model are kept.
+    pub fn set_size(&mut self, size: (u32, u32)) {
+        self.size = (size.0.max(1), size.1.max(1));
+    }
+
     /// The knobs for the next frame.
     pub fn knobs(&self) -> Knobs {
         self.knobs

@@ -59,6 +59,11 @@ pub struct ViewArgs {
     /// "ensembles","rest"}.
     #[arg(long)]
     pub frame_log: Option<PathBuf>,
+    /// Scripted mode (a soak): every N frames the next of a transfer-function edit, a field
+    /// switch, a resize between two sizes and a volume switch (docs/reliability.md); the frame
+    /// log then records each edit and the resident memory.
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..))]
+    pub soak_every: Option<u64>,
     /// Close the window when the script ends (exit status 0, or 1 on an error).
     #[arg(long)]
     pub exit: bool,
@@ -81,13 +86,18 @@ pub struct ViewArgs {
 impl ViewArgs {
     /// The script, when any scripted flag is given.
     pub fn script(&self) -> Option<Script> {
-        let scripted = self.frames.is_some() || self.rest_frames > 0 || self.exit || self.frame_log.is_some();
+        let scripted = self.frames.is_some()
+            || self.rest_frames > 0
+            || self.exit
+            || self.frame_log.is_some()
+            || self.soak_every.is_some();
         scripted.then(|| Script {
             orbit_deg: self.orbit,
             frames: self.frames.unwrap_or(0),
             rest_frames: self.rest_frames,
             screenshot_dir: self.screenshot_dir.clone(),
             frame_log: self.frame_log.clone(),
+            soak_every: self.soak_every,
             exit: self.exit,
         })
     }
