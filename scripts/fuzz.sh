@@ -49,6 +49,12 @@ export RAYON_NUM_THREADS=1
 
 if [ -n "${FUZZ_TARGETS:-}" ]; then
     read -r -a targets <<<"$FUZZ_TARGETS"
+    for t in "${targets[@]}"; do
+        if [ ! -f "fuzz/fuzz_targets/$t.rs" ]; then
+            echo "scripts/fuzz.sh: FUZZ_TARGETS names '$t', which is not in fuzz/fuzz_targets/" >&2
+            exit 2
+        fi
+    done
 else
     targets=()
     for f in fuzz/fuzz_targets/*.rs; do targets+=("$(basename "$f" .rs)"); done
