@@ -9,7 +9,9 @@
 //! -- --nocapture` is the full run whose figures docs/reliability.md gives. A missing adapter
 //! fails.
 
+// (Shared with pbvr-core's CPU soak, which uses the parts this test does not.)
 #[path = "../../pbvr-core/tests/common/soak.rs"]
+#[allow(dead_code)]
 mod soak;
 use soak::{frames, resident, Scenes};
 
