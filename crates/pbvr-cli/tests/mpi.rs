@@ -2,7 +2,9 @@
 //! the PNG the single-process `pbvr render` writes, byte for byte, on rfa (a spatial slice per
 //! rank) and on a generated mesh split by `pbvr partition` (pieces per rank, both deals), in
 //! paper and physical mode, with every compositing schedule; a rank that cannot read its
-//! piece ends the job with a clear message and exit code 1, within a time limit.
+//! piece ends the job with a clear message and exit code 1, within a time limit. With
+//! `--backend gpu` each rank splats its part on the GPU (lavapipe here) and the keys are
+//! composited as the CPU's: the picture agrees with the single-process CPU render.
 #![cfg(feature = "mpi")]
 
 use std::path::{Path, PathBuf};
@@ -85,6 +87,45 @@ fn rfa_slices_give_the_single_process_png_for_1_to_4_ranks() {
     args.extend(SMALL);
     check(mpirun(3, &args, Duration::from_secs(300)), "layers");
     same_png(&want, &got, "rfa, 3 layers, 3 ranks");
+    std::fs::remove_dir_all(&d).ok();
+}
+
+/// `--mpi --backend gpu`: 2 ranks, each splatting its slice of rfa on its device, both modes;
+/// the composited picture is the single-process CPU picture up to the device's f32 rounding
+/// (≥ 99.5 % of pixels within 2/255), and the JSON names the GPU.
+#[test]
+fn ranks_splat_on_the_gpu_and_composite_like_the_cpu() {
+    let d = tmp("gpu");
+    let scene = shared().join("scenes/rfa.json");
+    let scene = scene.to_str().unwrap();
+    for mode in ["paper", "physical"] {
+        let want = d.join(format!("single-{mode}.png"));
+        let mut args = vec!["render", scene, "-o", want.to_str().unwrap(), "--mode", mode];
+        args.extend(SMALL);
+        single(&args);
+        let got = d.join(format!("mpi-gpu-{mode}.png"));
+        let mut args = vec!["render", scene, "-o", got.to_str().unwrap(), "--mode", mode, "--mpi", "--backend", "gpu"];
+        args.extend(SMALL);
+        args.push("--json");
+        let o = check(mpirun(2, &args, Duration::from_secs(300)), &format!("2 ranks on the GPU, {mode}"));
+        let line = String::from_utf8_lossy(&o.stdout).lines().find(|l| l.starts_with('{')).map(str::to_string);
+        let v: serde_json::Value = serde_json::from_str(&line.expect("rank 0 prints the JSON")).unwrap();
+        assert_eq!(v["backend"], "gpu", "{mode}: {v}");
+        assert_eq!(v["mpi"]["ranks"], 2);
+        let m = pbvr_core::compare::compare_files(&want, &got).unwrap();
+        assert!(
+            m.within_2 >= 0.995,
+            "{mode}: the GPU ranks' picture is {:.3} % within 2/255 of the CPU's",
+            100.0 * m.within_2
+        );
+    }
+    // Layers are composited on the CPU only: refused with that advice.
+    let got = d.join("mpi-gpu-layers.png");
+    let mut args = vec!["render", scene, "-o", got.to_str().unwrap(), "--layers", "2", "--mpi", "--backend", "gpu"];
+    args.extend(SMALL);
+    let o = mpirun(2, &args, Duration::from_secs(300));
+    assert!(!o.status.success(), "layers on GPU ranks should be refused");
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--backend cpu"), "{}", String::from_utf8_lossy(&o.stderr));
     std::fs::remove_dir_all(&d).ok();
 }
 

@@ -39,7 +39,9 @@ pub use wgpu;
 use pbvr_core::backend::{Backend, Capabilities, Draw, DrawStats, KeyPacking, Output, Prepared};
 use pbvr_core::{Frame, Mesh, Picture, RenderStats, Scene};
 
-fn to_core(e: GpuError) -> pbvr_core::Error {
+/// A GPU error as the frame loop's error (`pbvr_core::Error::Backend` naming the GPU; an
+/// error of the scene or mesh as it was).
+pub fn to_core(e: GpuError) -> pbvr_core::Error {
     match e {
         GpuError::Core(e) => e,
         e => pbvr_core::Error::Backend { backend: "gpu".into(), message: e.to_string() },

@@ -192,11 +192,22 @@ struct World(SimpleCommunicator);
 // to call MPI as long as calls do not overlap; a backend is used by one thread at a time.
 unsafe impl Send for World {}
 
-/// A backend that splats with the CPU backend, composites the keys over the ranks with a
-/// [`Schedule`] (every rank must draw the same ensembles in the same order), and resolves on
-/// rank 0 only (the other ranks' pictures stay black).
+/// A device that splats a rank's part and hands its subpixel keys back for compositing (the
+/// GPU, one device per rank: `pbvr render --mpi --backend gpu`).
+pub trait KeySplat: Send {
+    /// The device's name, as [`Capabilities::name`] says it.
+    fn name(&self) -> String;
+    /// Splats ensemble `ensemble` of `frame` and writes its keys, in the CPU's form (one layer,
+    /// `pack64`, `EMPTY64` where empty), into `keys` (the view's subpixels, row-major).
+    fn splat_keys(&mut self, frame: &Prepared<'_>, ensemble: u32, keys: &mut [u64]) -> pbvr_core::Result<DrawStats>;
+}
+
+/// A backend that splats with the CPU backend (or a [`KeySplat`] device), composites the keys
+/// over the ranks with a [`Schedule`] (every rank must draw the same ensembles in the same
+/// order), and resolves on rank 0 only (the other ranks' pictures stay black).
 pub struct MpiBackend {
     cpu: CpuBackend,
+    device: Option<Box<dyn KeySplat>>,
     world: World,
     schedule: Schedule,
     scratch: Vec<u64>,
@@ -209,11 +220,19 @@ impl MpiBackend {
     pub fn new(ranks: &Ranks, cpu: CpuBackend, schedule: Schedule) -> MpiBackend {
         MpiBackend {
             cpu,
+            device: None,
             world: World(ranks.world.duplicate()),
             schedule,
             scratch: Vec::new(),
             stats: CompositeStats::default(),
         }
+    }
+
+    /// Splats on `device` instead of the CPU (one layer only: layered scenes are refused);
+    /// the CPU backend still holds the keys for compositing and resolves them on rank 0.
+    pub fn with_device(mut self, device: Box<dyn KeySplat>) -> MpiBackend {
+        self.device = Some(device);
+        self
     }
 
     fn root(&self) -> bool {
@@ -224,9 +243,17 @@ impl MpiBackend {
 impl Backend for MpiBackend {
     fn capabilities(&self) -> Capabilities {
         let mut c = self.cpu.capabilities();
-        c.name = "cpu".into();
+        c.name = self.device.as_ref().map_or_else(|| "cpu".into(), |d| d.name());
+        if self.device.is_some() {
+            c.max_layers = 1;
+        }
         c.notes.push(format!("MPI: {} ranks, {} compositing", self.world.0.size(), self.schedule.name()));
         c
+    }
+
+    /// A device plans each view itself (the frame loop then makes no host plan).
+    fn plans_views(&self) -> bool {
+        self.device.is_some()
     }
 
     /// Per ensemble: splat this rank's cells, composite the keys over the ranks, resolve on
@@ -247,7 +274,18 @@ impl Backend for MpiBackend {
                 return Err(pbvr_core::Error::Cancelled);
             }
             let t = Instant::now();
-            let mut st = self.cpu.splat_only(frame, e)?;
+            let mut st = match self.device.as_mut() {
+                Some(device) => {
+                    if frame.layers > 1 {
+                        return Err(pbvr_core::Error::Refused(
+                            "--mpi on a device composites one layer: use --backend cpu for --layers > 1".into(),
+                        ));
+                    }
+                    let (keys, _) = self.cpu.keys_for(frame)?;
+                    device.splat_keys(frame, e, keys)?
+                }
+                None => self.cpu.splat_only(frame, e)?,
+            };
             self.stats.splat_ms += t.elapsed().as_secs_f64() * 1e3;
             let t = Instant::now();
             let (w, h) = (frame.view.width as usize, frame.view.height as usize);

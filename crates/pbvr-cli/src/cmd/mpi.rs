@@ -7,10 +7,12 @@
 use super::overrides::Overrides;
 use anyhow::{bail, Result};
 use pbvr_core::backend::{CpuBackend, SplatKind};
+use pbvr_core::backend::{DrawStats, Prepared};
 use pbvr_core::scene::SceneSpec;
 use pbvr_core::{Frame, Mode, Picture};
+use pbvr_gpu::{GpuBackend, GpuOptions};
 use pbvr_mpi::deal::By;
-use pbvr_mpi::driver::{load_part, MpiBackend, Ranks};
+use pbvr_mpi::driver::{load_part, KeySplat, MpiBackend, Ranks};
 use pbvr_mpi::Schedule;
 use serde_json::json;
 use std::path::Path;
@@ -33,9 +35,11 @@ pub fn run(
     if method != "particles" {
         bail!("--mpi renders particles only (the ray caster is single-process)");
     }
-    if overrides.backend.as_deref().is_some_and(|b| b != "cpu") {
-        bail!("--mpi draws with the CPU backend (one GPU per rank is not wired yet)");
-    }
+    let on_gpu = match overrides.backend.as_deref() {
+        None | Some("cpu") => false,
+        Some("gpu") => true,
+        Some(other) => bail!("--mpi draws with --backend cpu or gpu (one device per rank), got '{other}'"),
+    };
     let schedule = Schedule::parse(composite).unwrap_or(Schedule::Tiles);
     let by = if deal == "count" { By::Count } else { By::Size };
     if let Some(t) = overrides.threads {
@@ -70,7 +74,13 @@ pub fn run(
     let v = pbvr_core::scene_visible_volume(&mesh, &scene).map_err(|e| e.to_string());
     let v = ranks.agree("preparing the scene", v).map_err(anyhow::Error::msg)?;
     let v_grid = ranks.sum(v);
-    let backend = MpiBackend::new(&ranks, CpuBackend::new(SplatKind::Atomic), schedule);
+    let mut backend = MpiBackend::new(&ranks, CpuBackend::new(SplatKind::Atomic), schedule);
+    if on_gpu {
+        // Every rank opens its device (the first adapter); all stop together if one cannot.
+        let gpu = GpuBackend::new(GpuOptions::default()).map_err(|e| format!("--backend gpu: {e}"));
+        let gpu = ranks.agree("opening the GPU", gpu).map_err(anyhow::Error::msg)?;
+        backend = backend.with_device(Box::new(GpuKeys(gpu)));
+    }
     let mut frame = Frame::new(backend);
     if scene.pbvr.effective_mode() == Mode::Paper {
         frame.set_visible_volume(Some(v_grid));
@@ -160,4 +170,17 @@ pub fn run(
         );
     }
     Ok(())
+}
+
+/// This rank's GPU splatting its part of the mesh; the keys go to the ranks' compositing.
+struct GpuKeys(GpuBackend);
+
+impl KeySplat for GpuKeys {
+    fn name(&self) -> String {
+        "gpu".into()
+    }
+
+    fn splat_keys(&mut self, frame: &Prepared<'_>, ensemble: u32, keys: &mut [u64]) -> pbvr_core::Result<DrawStats> {
+        self.0.splat_keys(frame, ensemble, keys).map_err(pbvr_gpu::to_core)
+    }
 }

@@ -219,6 +219,15 @@ impl CpuBackend {
         }
     }
 
+    /// The subpixel buffer of `frame`, made or cleared here, and its layer count: for a
+    /// distributed renderer whose keys are splatted elsewhere (a GPU) and written in, then
+    /// composited and resolved here ([`CpuBackend::resolve_into`]).
+    pub fn keys_for(&mut self, frame: &Prepared<'_>) -> Result<(&mut [u64], u32)> {
+        self.ready(frame)?;
+        self.empty = false;
+        self.keys_mut().ok_or_else(|| Error::Internal("no subpixel buffer after ready()".into()))
+    }
+
     /// Index in the kept prefix sums of (`plan`, `seed`, `ensemble`), computed when missing.
     /// Sums of other plans are dropped first (a new cached plan replaces the old one).
     fn kept_offsets(&mut self, plan: &crate::prepare::Plan, seed: u32, ensemble: u32) -> usize {

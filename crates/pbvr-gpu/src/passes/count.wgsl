@@ -3,8 +3,8 @@
 // hash word and stream (the ensemble; a piece's: piece_stream(ensemble, heap id)). Also
 // records the group's entry count (whole entries + pieces kept) for the scan and the splat.
 
-@group(0) @binding(0) var<uniform> fp: FrameParams;
-@group(0) @binding(1) var<uniform> gp: GroupParams;
+@group(0) @binding(0) var<storage, read> fp: FrameParams;
+@group(0) @binding(1) var<storage, read> gp: GroupParams;
 @group(0) @binding(2) var<storage, read> plan: array<vec4<u32>>;
 @group(0) @binding(3) var<storage, read_write> counts: array<u32>;
 @group(0) @binding(4) var<storage, read_write> counters: array<atomic<u32>>;

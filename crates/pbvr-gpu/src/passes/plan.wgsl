@@ -6,8 +6,8 @@
 // the split list and draws nothing whole. Writes the cell's whole entry (zero counts when it
 // draws nothing) and counts what was decided.
 
-@group(0) @binding(0) var<uniform> fp: FrameParams;
-@group(0) @binding(1) var<uniform> gp: GroupParams;
+@group(0) @binding(0) var<storage, read> fp: FrameParams;
+@group(0) @binding(1) var<storage, read> gp: GroupParams;
 // (cell, tau_max bits) per base cell (tau unused in paper mode).
 @group(0) @binding(2) var<storage, read> base: array<vec2<u32>>;
 @group(0) @binding(3) var<storage, read> tets: array<vec4<u32>>;

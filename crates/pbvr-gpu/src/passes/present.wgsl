@@ -2,7 +2,7 @@
 // channels clamped to 0..1 and rounded as picture.rs (Picture::to_rgb8) rounds — for the
 // read-back, or into an rgba8unorm storage texture that a window samples.
 
-@group(0) @binding(0) var<uniform> fp: FrameParams;
+@group(0) @binding(0) var<storage, read> fp: FrameParams;
 @group(0) @binding(1) var<storage, read> acc: array<f32>;
 @group(0) @binding(2) var<storage, read_write> rgba: array<u32>;
 

@@ -1,7 +1,7 @@
 // The running picture times `scale` into the window's texture (rgba8unorm; egui samples
 // it as gamma-encoded values, as it does the pictures the CPU backend uploads).
 
-@group(0) @binding(0) var<uniform> fp: FrameParams;
+@group(0) @binding(0) var<storage, read> fp: FrameParams;
 @group(0) @binding(1) var<storage, read> acc: array<f32>;
 @group(0) @binding(2) var tex: texture_storage_2d<rgba8unorm, write>;
 

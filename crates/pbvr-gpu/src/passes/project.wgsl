@@ -3,7 +3,7 @@
 // from the view's f64 matrix and the centre), and the farthest depth of the points (the
 // key32 depth range), as the CPU sampler projects each vertex once.
 
-@group(0) @binding(0) var<uniform> fp: FrameParams;
+@group(0) @binding(0) var<storage, read> fp: FrameParams;
 @group(0) @binding(1) var<storage, read> points: array<vec4<f32>>;
 @group(0) @binding(2) var<storage, read_write> hpoints: array<vec4<f32>>;
 @group(0) @binding(3) var<storage, read_write> counters: array<atomic<u32>>;

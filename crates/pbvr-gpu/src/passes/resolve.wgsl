@@ -7,8 +7,8 @@
 // running picture (3 f32 per pixel). The keys read are cleared for the next ensemble, except
 // after the frame's last ensemble in its last band (a colour-only edit resolves them again).
 
-@group(0) @binding(0) var<uniform> fp: FrameParams;
-@group(0) @binding(1) var<uniform> bp: BandParams;
+@group(0) @binding(0) var<storage, read> fp: FrameParams;
+@group(0) @binding(1) var<storage, read> bp: BandParams;
 @group(0) @binding(2) var<storage, read> tables: array<f32>;
 @group(0) @binding(3) var<storage, read_write> sub: array<u32>;
 @group(0) @binding(4) var<storage, read_write> acc: array<f32>;

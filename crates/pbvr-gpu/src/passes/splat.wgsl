@@ -14,9 +14,9 @@
 const ITEMS: u32 = 4u;
 const PER_WG: u32 = 1024u;
 
-@group(0) @binding(0) var<uniform> fp: FrameParams;
-@group(0) @binding(1) var<uniform> gp: GroupParams;
-@group(0) @binding(2) var<uniform> bp: BandParams;
+@group(0) @binding(0) var<storage, read> fp: FrameParams;
+@group(0) @binding(1) var<storage, read> gp: GroupParams;
+@group(0) @binding(2) var<storage, read> bp: BandParams;
 // Weight table (TABLE_SIZE f32), then the colour table (TABLE_SIZE x 4 f32).
 @group(0) @binding(3) var<storage, read> tables: array<f32>;
 @group(0) @binding(4) var<storage, read> offsets: array<u32>;

@@ -7,8 +7,8 @@
 // geometry, after the entries in the plan buffer), and its heap number, which keys its
 // hash stream (kernels: piece_stream). Depth-first with an explicit stack.
 
-@group(0) @binding(0) var<uniform> fp: FrameParams;
-@group(0) @binding(1) var<uniform> gp: GroupParams;
+@group(0) @binding(0) var<storage, read> fp: FrameParams;
+@group(0) @binding(1) var<storage, read> gp: GroupParams;
 @group(0) @binding(2) var<storage, read> base: array<vec2<u32>>;
 @group(0) @binding(3) var<storage, read> tets: array<vec4<u32>>;
 @group(0) @binding(4) var<storage, read> cellinfo: array<vec2<u32>>;
