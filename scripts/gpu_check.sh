@@ -91,9 +91,10 @@ run() {
         echo "0 passed, 1 failed" >>"$out/summary.md"
         exit 1
     fi
-    local u
-    u=$(mktemp -d)
-    trap 'rm -rf "$u"' EXIT
+    # The unpacked bundle (global: the EXIT trap runs after this function has returned).
+    U=$(mktemp -d)
+    trap 'rm -rf "${U:-}"' EXIT
+    local u="$U"
     mkdir -p "$u/bin" "$u/shared/datasets" "$u/scenes"
     for f in "$B"/bin/*.gz; do gzip -dc "$f" >"$u/bin/$(basename "$f" .gz)"; done
     chmod +x "$u"/bin/*
