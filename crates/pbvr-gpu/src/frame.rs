@@ -54,6 +54,11 @@ const FIRST_PIECES: u32 = 1 << 14;
 const ENTRY_BYTES: u64 = 32;
 const GEOM_BYTES: u64 = 80;
 
+/// Storage buffers the splat pass binds in one stage (its frame, group and band parameters,
+/// tables, offsets, entries, tetrahedra, scalars, points, counters and keys): the device must
+/// allow as many (`max_storage_buffers_per_shader_stage`; the default limit is 8).
+const STORAGE_PER_STAGE: u32 = 11;
+
 /// Statistics read-backs of resident frames in flight at most (more waits for the oldest).
 const IN_FLIGHT: usize = 4;
 
@@ -286,6 +291,15 @@ impl GpuBackend {
     /// The backend on a device opened elsewhere (a window that shares it: [`Gpu::from_device`]);
     /// compiles the passes.
     pub fn on(gpu: Gpu) -> Result<GpuBackend> {
+        let have = gpu.device.limits().max_storage_buffers_per_shader_stage;
+        if have < STORAGE_PER_STAGE {
+            return Err(GpuError::Unsupported {
+                what: format!(
+                    "a device with {have} storage buffers per shader stage (the splat pass binds {STORAGE_PER_STAGE})"
+                ),
+                advice: "open the device with the adapter's limits (Gpu::device_descriptor), or use --backend cpu",
+            });
+        }
         let tier = gpu.caps.tier;
         let layers64 = gpu.caps.layers64;
         let passes = gpu.scoped("compiling the passes", || {

@@ -195,12 +195,7 @@ fn default_window(w: f32, h: f32) -> [f32; 2] {
 /// eframe's options: the wgpu renderer, its device asked for with what the GPU backend needs
 /// (so that the backend can share it), the window sized to the picture and the side panel.
 fn native_options(window: [f32; 2], vsync: bool) -> eframe::NativeOptions {
-    let mut setup = egui_wgpu::WgpuSetupCreateNew::without_display_handle();
-    let egui_default = Arc::clone(&setup.device_descriptor);
-    setup.device_descriptor = Arc::new(move |adapter| match Gpu::device_descriptor(adapter, GpuOptions::default()) {
-        Ok(d) => d,
-        Err(_) => egui_default(adapter),
-    });
+    let setup = shared_device(egui_wgpu::WgpuSetupCreateNew::without_display_handle());
     let mut wgpu_options =
         egui_wgpu::WgpuConfiguration { wgpu_setup: egui_wgpu::WgpuSetup::CreateNew(setup), ..Default::default() };
     if !vsync {
@@ -212,6 +207,17 @@ fn native_options(window: [f32; 2], vsync: bool) -> eframe::NativeOptions {
         wgpu_options,
         ..Default::default()
     }
+}
+
+/// `setup` with its device asked for with what the GPU backend needs (its features and the
+/// adapter's own limits: `Gpu::device_descriptor`), else as `setup` asked.
+fn shared_device(mut setup: egui_wgpu::WgpuSetupCreateNew) -> egui_wgpu::WgpuSetupCreateNew {
+    let egui_default = Arc::clone(&setup.device_descriptor);
+    setup.device_descriptor = Arc::new(move |adapter| match Gpu::device_descriptor(adapter, GpuOptions::default()) {
+        Ok(d) => d,
+        Err(_) => egui_default(adapter),
+    });
+    setup
 }
 
 /// eframe's error in words a user can act on: what is missing, and what to do.
@@ -1081,7 +1087,12 @@ mod ui_tests {
         let scene = Scene::load(path).unwrap();
         let mesh = pbvr_core::load(scene.mesh_path().unwrap()).unwrap().mesh;
         let volume = Volume { mesh: Arc::new(mesh), path: scene.mesh.clone(), time: 0.0 };
-        let mut h = Harness::builder().with_size(Vec2::new(1000.0, 620.0)).wgpu().build_eframe(move |cc| {
+        // The harness's device asked for as the viewer's window asks for it.
+        let egui_wgpu::WgpuSetup::CreateNew(setup) = egui_kittest::wgpu::default_wgpu_setup() else {
+            panic!("kittest's default wgpu setup creates its device")
+        };
+        let setup = egui_wgpu::WgpuSetup::CreateNew(shared_device(setup));
+        let mut h = Harness::builder().with_size(Vec2::new(1000.0, 620.0)).wgpu_setup(setup).build_eframe(move |cc| {
             let backend = backend_on(cc, BackendChoice::Gpu).expect("the GPU backend on the harness's device");
             let mut session = Session::new(vec![volume], scene, backend, 1e3).unwrap();
             session.max_ensembles = 3;
