@@ -18,37 +18,13 @@
 
 mod common;
 use common::alloc::{live, Counting};
-use common::soak::{frames, resident, Scenes};
+use common::soak::{draw, frames, mib, resident, steady_allocator, Scenes, WARM};
 
 use pbvr_core::backend::CpuBackend;
-use pbvr_core::{Frame, Mesh, Picture, Scene};
+use pbvr_core::{Frame, Picture};
 
 #[global_allocator]
 static A: Counting = Counting;
-
-/// Frames before the baseline is taken.
-const WARM: usize = 1000;
-
-/// Draws `scene` of `mesh` into `pic`: it must succeed, at the scene's size.
-fn draw(frame: &mut Frame, mesh: &Mesh, scene: &Scene, pic: &mut Picture, what: &str) {
-    if let Err(e) = frame.render_into(mesh, scene, Default::default(), pic) {
-        panic!("{what} failed: {e}\n{scene:?}");
-    }
-    assert_eq!((pic.width, pic.height), (scene.camera.width, scene.camera.height), "{what}");
-}
-
-/// One arena and fixed thresholds: freed buffers go back to the system, so the resident
-/// memory follows the bytes held.
-fn steady_allocator() {
-    // SAFETY: mallopt only sets glibc's allocator parameters; called before any thread of
-    // this test allocates.
-    let ok = unsafe {
-        libc::mallopt(libc::M_ARENA_MAX, 1) == 1
-            && libc::mallopt(libc::M_MMAP_THRESHOLD, 64 << 10) == 1
-            && libc::mallopt(libc::M_TRIM_THRESHOLD, 64 << 10) == 1
-    };
-    assert!(ok, "mallopt refused the soak's allocator settings");
-}
 
 #[test]
 fn a_frame_reused_over_many_random_scenes_keeps_its_memory_flat() {
@@ -97,8 +73,4 @@ fn a_frame_reused_over_many_random_scenes_keeps_its_memory_flat() {
     assert!(at_warm.0 > 0 && at_warm.1 > 0);
     assert!((end.0 as f64) < 1.05 * at_warm.0 as f64, "heap grew from {} to {} bytes", at_warm.0, end.0);
     assert!((end.1 as f64) < 1.05 * at_warm.1 as f64, "resident memory grew from {} to {} bytes", at_warm.1, end.1);
-}
-
-fn mib(b: u64) -> f64 {
-    b as f64 / 1048576.0
 }

@@ -922,19 +922,10 @@ impl GpuBackend {
             if let Some((b, n)) = &stamps {
                 enc.copy_buffer_to_buffer(b, 0, &staging, picture_bytes + words as u64 * 4, *n);
             }
-            self.gpu.queue.submit([enc.finish()]);
-            st.device.submits += 1;
-            scope.pop(&self.gpu, "drawing the frame")?;
-            let tw = Instant::now();
-            let data = map_wait(&self.gpu, &staging, total)?;
-            wait_ms += ms(tw);
-            st.device.host_waits += 1;
-            st.device.readback_bytes += total;
+            let data = self.submit_and_wait(enc, scope, &staging, total, "drawing the frame", &mut st, &mut wait_ms)?;
             self.keys_dirty = true;
             self.running = Some((pw, ph));
-            let counters: Vec<u32> =
-                bytemuck::pod_collect_to_vec(&data[picture_bytes as usize..(picture_bytes as usize + words * 4)]);
-            let counted = read_counters(&counters, base);
+            let counted = counters_at(&data, picture_bytes as usize, words, base);
             if counted.overflow & OVER_PIECES != 0 && self.grow_pieces() {
                 restore = draw.accumulate;
                 continue;
@@ -1066,8 +1057,7 @@ impl GpuBackend {
                     f.buffer.unmap();
                     self.spare.push(f.buffer);
                     st.device.readback_bytes += bytes;
-                    let words: Vec<u32> = bytemuck::pod_collect_to_vec(&data[..f.words * 4]);
-                    let counted = read_counters(&words, f.base);
+                    let counted = counters_at(&data, 0, f.words, f.base);
                     if counted.overflow & OVER_PIECES != 0 {
                         // Some pieces of that frame were not drawn: the next frames get room.
                         self.grow_pieces();
@@ -1254,6 +1244,31 @@ impl GpuBackend {
 }
 
 impl GpuBackend {
+    /// Submits `enc`, closes `scope` (naming `during`) and waits for the first `total` bytes of
+    /// `staging`: a frame's one submission and one wait, counted in `st`, the wait's time added
+    /// to `wait_ms`.
+    #[allow(clippy::too_many_arguments)]
+    fn submit_and_wait(
+        &self,
+        enc: wgpu::CommandEncoder,
+        scope: Scope,
+        staging: &wgpu::Buffer,
+        total: u64,
+        during: &'static str,
+        st: &mut DrawStats,
+        wait_ms: &mut f64,
+    ) -> Result<Vec<u8>> {
+        self.gpu.queue.submit([enc.finish()]);
+        st.device.submits += 1;
+        scope.pop(&self.gpu, during)?;
+        let tw = Instant::now();
+        let data = map_wait(&self.gpu, staging, total)?;
+        *wait_ms += ms(tw);
+        st.device.host_waits += 1;
+        st.device.readback_bytes += total;
+        Ok(data)
+    }
+
     /// Splats ensemble `ensemble` of `r` and reads its subpixel keys back in the CPU's form
     /// (`pbvr_kernels::key::pack64`, `EMPTY64` where empty) into `keys` (the view's W·l × H·l,
     /// row-major): for a distributed renderer that composites the keys of every rank on the
@@ -1310,27 +1325,20 @@ impl GpuBackend {
             let staging = self.pool.get(&d, "staging", total, U::MAP_READ | U::COPY_DST).clone();
             enc.copy_buffer_to_buffer(pool_ref(&self.pool, "keys"), 0, &staging, 0, key_bytes);
             enc.copy_buffer_to_buffer(pool_ref(&self.pool, "counters"), 0, &staging, key_bytes, words as u64 * 4);
-            self.gpu.queue.submit([enc.finish()]);
-            st.device.submits += 1;
-            scope.pop(&self.gpu, "splatting the frame's keys")?;
-            let tw = Instant::now();
-            let data = map_wait(&self.gpu, &staging, total)?;
-            wait_ms += ms(tw);
-            st.device.host_waits += 1;
-            st.device.readback_bytes += total;
+            let data =
+                self.submit_and_wait(enc, scope, &staging, total, "splatting the frame's keys", &mut st, &mut wait_ms)?;
             self.keys_dirty = true;
             self.running = Some((r.width, r.height));
             self.kept = None;
-            let counters: Vec<u32> =
-                bytemuck::pod_collect_to_vec(&data[key_bytes as usize..(key_bytes as usize + words * 4)]);
-            let counted = read_counters(&counters, base);
+            let counted = counters_at(&data, key_bytes as usize, words, base);
             if counted.overflow & OVER_PIECES != 0 && self.grow_pieces() {
                 continue;
             }
             overflow_error(counted.overflow, self.piece_cap)?;
             // The device stores the complement of the key (0 = empty, nearest = largest).
-            for (k, w) in keys.iter_mut().zip(data[..key_bytes as usize].chunks_exact(8)) {
-                *k = !u64::from_le_bytes(w.try_into().expect("8 bytes"));
+            let stored: Vec<u64> = bytemuck::pod_collect_to_vec(&data[..key_bytes as usize]);
+            for (k, w) in keys.iter_mut().zip(stored) {
+                *k = !w;
             }
             st.sample = counted.sample.into();
             st.plan = Some(pbvr_core::backend::DevicePlan { stats: counted.plan, expected_total: counted.expected });
@@ -1364,6 +1372,12 @@ fn map_wait(gpu: &Gpu, staging: &wgpu::Buffer, len: u64) -> Result<Vec<u8>> {
     staging.unmap();
     out.truncate(len as usize);
     Ok(out)
+}
+
+/// The `words` counters at byte `at` of a read-back, as statistics.
+fn counters_at(data: &[u8], at: usize, words: usize, base: FrameBase) -> Counted {
+    let w: Vec<u32> = bytemuck::pod_collect_to_vec(&data[at..at + words * 4]);
+    read_counters(&w, base)
 }
 
 /// A frame's counters as statistics.

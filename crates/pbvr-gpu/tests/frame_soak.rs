@@ -13,40 +13,17 @@
 #[path = "../../pbvr-core/tests/common/soak.rs"]
 #[allow(dead_code)]
 mod soak;
-use soak::{frames, resident, Scenes};
+use soak::{draw, frames, mib, resident, steady_allocator, Scenes, WARM};
 
 use pbvr_core::backend::Backend;
-use pbvr_core::{Frame, Mesh, Picture, Scene};
+use pbvr_core::{Frame, Picture};
 use pbvr_gpu::{GpuBackend, GpuOptions};
 
-/// Frames before the baseline is taken.
-const WARM: usize = 1000;
 /// Frames of the normal test suite's run.
 const DEFAULT_FRAMES: usize = 2000;
 
-/// Draws `scene` of `mesh` into `pic`: it must succeed, at the scene's size.
-fn draw(frame: &mut Frame<GpuBackend>, mesh: &Mesh, scene: &Scene, pic: &mut Picture, what: &str) {
-    if let Err(e) = frame.render_into(mesh, scene, Default::default(), pic) {
-        panic!("{what} failed: {e}\n{scene:?}");
-    }
-    assert_eq!((pic.width, pic.height), (scene.camera.width, scene.camera.height), "{what}");
-}
-
 fn pool(f: &Frame<GpuBackend>) -> u64 {
     f.backend().last_stats.as_ref().map_or(0, |s| s.device_bytes)
-}
-
-/// One arena and fixed thresholds: freed buffers go back to the system, so the resident
-/// memory follows the bytes held.
-fn steady_allocator() {
-    // SAFETY: mallopt only sets glibc's allocator parameters; called before the backend's
-    // threads start.
-    let ok = unsafe {
-        libc::mallopt(libc::M_ARENA_MAX, 1) == 1
-            && libc::mallopt(libc::M_MMAP_THRESHOLD, 64 << 10) == 1
-            && libc::mallopt(libc::M_TRIM_THRESHOLD, 64 << 10) == 1
-    };
-    assert!(ok, "mallopt refused the soak's allocator settings");
 }
 
 #[test]
@@ -102,8 +79,4 @@ fn a_gpu_frame_reused_over_many_random_scenes_keeps_its_buffers_and_memory_flat(
     assert!(at_warm.0 > 0, "the backend reports no device bytes");
     assert!((end.0 as f64) < 1.05 * at_warm.0 as f64, "the device pool grew from {} to {} bytes", at_warm.0, end.0);
     assert!((end.1 as f64) < 1.05 * at_warm.1 as f64, "resident memory grew from {} to {} bytes", at_warm.1, end.1);
-}
-
-fn mib(b: u64) -> f64 {
-    b as f64 / 1048576.0
 }

@@ -5,8 +5,38 @@
 //! buffers reach their final size at once. Also the process's resident memory.
 
 use glam::DVec3;
+use pbvr_core::backend::Backend;
 use pbvr_core::generate::Block;
-use pbvr_core::{Camera, Mesh, Mode, PbvrSettings, Projection, Scene, TransferFunction};
+use pbvr_core::{Camera, Frame, Mesh, Mode, PbvrSettings, Picture, Projection, Scene, TransferFunction};
+
+/// Frames before the baseline is taken.
+pub const WARM: usize = 1000;
+
+/// Draws `scene` of `mesh` into `pic`: it must succeed, at the scene's size.
+pub fn draw<B: Backend>(frame: &mut Frame<B>, mesh: &Mesh, scene: &Scene, pic: &mut Picture, what: &str) {
+    if let Err(e) = frame.render_into(mesh, scene, Default::default(), pic) {
+        panic!("{what} failed: {e}\n{scene:?}");
+    }
+    assert_eq!((pic.width, pic.height), (scene.camera.width, scene.camera.height), "{what}");
+}
+
+/// One arena and fixed thresholds: freed buffers go back to the system, so the resident
+/// memory follows the bytes held. Call it first in the test, before other threads start.
+pub fn steady_allocator() {
+    // SAFETY: mallopt only sets glibc's allocator parameters; called before any other thread
+    // of the test allocates.
+    let ok = unsafe {
+        libc::mallopt(libc::M_ARENA_MAX, 1) == 1
+            && libc::mallopt(libc::M_MMAP_THRESHOLD, 64 << 10) == 1
+            && libc::mallopt(libc::M_TRIM_THRESHOLD, 64 << 10) == 1
+    };
+    assert!(ok, "mallopt refused the soak's allocator settings");
+}
+
+/// Bytes in MiB.
+pub fn mib(b: u64) -> f64 {
+    b as f64 / 1048576.0
+}
 
 /// Resident bytes of this process (`/proc/self/statm`).
 pub fn resident() -> u64 {
