@@ -8,7 +8,7 @@
 
 mod common;
 use common::alloc::{peak_during, serial, Counting};
-use common::Rng;
+use common::{mutate, Rng};
 
 use pbvr_core::io::load_bytes;
 use std::path::{Path, PathBuf};
@@ -77,25 +77,9 @@ fn every_reader_stays_within_its_bound_on_fixtures_and_mutations() {
         let ext = f.extension().unwrap().to_str().unwrap().to_string();
         for k in 0..120 {
             let mut b = orig.clone();
-            match k % 4 {
-                0 if k == 0 => {}
-                0 => b.truncate(rng.below(orig.len())),
-                1 => {
-                    let i = rng.below(b.len());
-                    b[i] ^= 1 << rng.below(8);
-                }
-                2 => {
-                    for _ in 0..1 + rng.below(8) {
-                        let i = rng.below(b.len());
-                        b[i] = rng.next() as u8;
-                    }
-                }
-                _ => {
-                    let i = rng.below(b.len());
-                    if let Some(j) = b[i..].iter().position(|c| c.is_ascii_digit()) {
-                        b.splice(i + j..i + j, b"9999999".iter().copied());
-                    }
-                }
+            // Mutation 0 of the file is the file itself.
+            if k > 0 {
+                mutate(&mut b, k, b"9999999", &mut rng);
             }
             let (_, peak) = peak_during(|| load_bytes(&f, &b, &|_| {}));
             let declared = declarable(&b);

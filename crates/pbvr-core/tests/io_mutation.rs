@@ -3,7 +3,7 @@
 //! and never ask the allocator for more than a bounded block.
 
 mod common;
-use common::Rng;
+use common::{mutate, Rng};
 
 use pbvr_core::io::load_bytes;
 use std::alloc::{GlobalAlloc, Layout, System};
@@ -51,27 +51,7 @@ fn truncations_and_flips_never_panic_hang_or_overallocate() {
         let orig = std::fs::read(f).unwrap();
         for k in 0..per_file {
             let mut b = orig.clone();
-            match k % 4 {
-                0 => b.truncate(rng.below(orig.len())),
-                1 => {
-                    let i = rng.below(b.len());
-                    b[i] ^= 1 << rng.below(8);
-                }
-                2 => {
-                    for _ in 0..1 + rng.below(8) {
-                        let i = rng.below(b.len());
-                        b[i] = rng.next() as u8;
-                    }
-                }
-                _ => {
-                    // A digit run turned into a huge number (header counts, offsets, sizes).
-                    let i = rng.below(b.len());
-                    if let Some(j) = b[i..].iter().position(|c| c.is_ascii_digit()) {
-                        let at = i + j;
-                        b.splice(at..at, b"99999999999".iter().copied());
-                    }
-                }
-            }
+            mutate(&mut b, k, b"99999999999", &mut rng);
             let t = std::time::Instant::now();
             let r = std::panic::catch_unwind(|| load_bytes(f, &b, &|_| {}));
             let dt = t.elapsed().as_secs_f64();

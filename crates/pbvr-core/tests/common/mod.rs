@@ -85,6 +85,31 @@ pub fn slab_coverage(cam: &Camera, (x0, y0, win): (u32, u32, u32), level: u32, a
     expect / (n * n) as f64
 }
 
+/// Mutation `kind % 4` of a file's bytes `b`, as the mutation tests apply them: 0 truncates
+/// at a random length, 1 flips one bit, 2 overwrites 1–8 random bytes, 3 turns a digit run into
+/// a huge number by inserting `digits` before it (header counts, offsets, sizes).
+pub fn mutate(b: &mut Vec<u8>, kind: usize, digits: &[u8], rng: &mut Rng) {
+    match kind % 4 {
+        0 => b.truncate(rng.below(b.len())),
+        1 => {
+            let i = rng.below(b.len());
+            b[i] ^= 1 << rng.below(8);
+        }
+        2 => {
+            for _ in 0..1 + rng.below(8) {
+                let i = rng.below(b.len());
+                b[i] = rng.next() as u8;
+            }
+        }
+        _ => {
+            let i = rng.below(b.len());
+            if let Some(j) = b[i..].iter().position(|c| c.is_ascii_digit()) {
+                b.splice(i + j..i + j, digits.iter().copied());
+            }
+        }
+    }
+}
+
 /// xorshift64*: small, deterministic.
 pub struct Rng(pub u64);
 
