@@ -99,4 +99,29 @@ if [ "$rc" -ne 0 ]; then
     echo "scripts/test.sh: pytest failed (exit $rc; 5 means no tests were collected)" >&2
     exit "$rc"
 fi
+
+# The web page (crates/pbvr-web, docs/web.md): built by the README's command, linted for its
+# target, then driven in headless Chromium (Debian's, by puppeteer-core from npm).
+echo "== web page: scripts/web.sh"
+bash scripts/web.sh
+echo "== cargo clippy (wasm32: the page's crates)"
+cargo clippy --locked --target wasm32-unknown-unknown -p pbvr-web -p pbvr-viewer -p pbvr-gpu -p pbvr-core -- -D warnings
+if ! command -v chromium >/dev/null 2>&1 || ! command -v node >/dev/null 2>&1 || ! command -v npm >/dev/null 2>&1; then
+    echo "== installing chromium and Node.js (the browser tests)"
+    sudo=""
+    if [ "$(id -u)" != 0 ]; then sudo="sudo"; fi
+    $sudo apt-get update -qq
+    pkgs="chromium"
+    command -v node >/dev/null 2>&1 || pkgs="$pkgs nodejs"
+    command -v npm >/dev/null 2>&1 || pkgs="$pkgs npm"
+    $sudo env DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $pkgs
+fi
+WEBTEST="$TARGET/web-tests"
+mkdir -p "$WEBTEST"
+cp crates/pbvr-web/tests/package.json crates/pbvr-web/tests/browser.mjs "$WEBTEST/"
+if [ ! -d "$WEBTEST/node_modules/puppeteer-core" ]; then
+    (cd "$WEBTEST" && npm install --no-audit --no-fund --silent)
+fi
+echo "== browser tests (headless Chromium: WebGPU on SwiftShader, the CPU fallback)"
+node "$WEBTEST/browser.mjs" "$TARGET/web" ../shared/datasets "$TARGET/debug/pbvr" "$WEBTEST/out"
 echo "== disk: target $(du -sh "$TARGET" 2>/dev/null | cut -f1), free $(df -h . | awk 'NR==2 {print $4}')"

@@ -15,7 +15,7 @@ use pbvr_kernels::hash::pcg4d;
 use rayon::prelude::*;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Mutex;
-use std::time::Instant;
+use web_time::Instant;
 
 pub use crate::backend::SplatKind;
 /// The CPU subpixel buffer and its empty key, and the naive one-thread splat (kernels benches).

@@ -23,7 +23,7 @@ use crate::scene::{Mode, Scene};
 use crate::stats::{FrameAllocs, RenderStats, StageTimes};
 use crate::superimpose::{density_factor, scaled_scene};
 use std::borrow::Cow;
-use std::time::Instant;
+use web_time::Instant;
 
 /// What the lookup tables were made from.
 #[derive(Clone, Debug, PartialEq)]
@@ -126,6 +126,12 @@ impl<B: Backend> Frame<B> {
     /// The backend, mutably.
     pub fn backend_mut(&mut self) -> &mut B {
         &mut self.backend
+    }
+
+    /// The backend back, the frame's caches dropped (a viewer opening another mesh keeps
+    /// its device).
+    pub fn into_backend(self) -> B {
+        self.backend
     }
 
     /// Gives paper mode's V_grid (Eq. 1) for the frames to come instead of computing it from

@@ -91,6 +91,20 @@ impl Backend for AutoBackend {
         }
     }
 
+    fn request_picture(&mut self, scale: f32) -> pbvr_core::Result<()> {
+        match self.gpu.as_mut() {
+            Some(g) => g.request_picture(scale),
+            None => self.cpu.request_picture(scale),
+        }
+    }
+
+    fn poll_picture(&mut self, scale: f32, out: &mut [[f32; 3]]) -> pbvr_core::Result<bool> {
+        match self.gpu.as_mut() {
+            Some(g) => g.poll_picture(scale, out),
+            None => self.cpu.poll_picture(scale, out),
+        }
+    }
+
     fn as_any_mut(&mut self) -> &mut dyn std::any::Any {
         self
     }

@@ -45,6 +45,45 @@ impl Tier {
     }
 }
 
+/// Where the passes read the frame's, group's and band's parameters (`FrameParams`,
+/// `GroupParams`, `BandParams` of frame.wgsl) from: one documented choice per device.
+///
+/// - [`ParamSpace::Storage`]: read-only storage buffers, where the device allows the 11
+///   storage buffers the splat pass then binds (native Vulkan, Metal, DX12). Lavapipe
+///   specialises its shaders on uniform values, so uniforms there recompile the passes at
+///   every camera move; storage does not.
+/// - [`ParamSpace::Uniform`]: uniform buffers, so that the splat pass binds 8 storage
+///   buffers — WebGPU's default limit (Chrome's SwiftShader adapter offers 10).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ParamSpace {
+    /// Read-only storage buffers.
+    Storage,
+    /// Uniform buffers.
+    Uniform,
+}
+
+impl ParamSpace {
+    /// Storage buffers the splat pass binds in one stage with the parameters here (tables,
+    /// offsets, entries, tetrahedra, scalars, points, counters and keys, plus the three
+    /// parameters when they are storage).
+    pub fn storage_per_stage(self) -> u32 {
+        match self {
+            ParamSpace::Storage => 11,
+            ParamSpace::Uniform => 8,
+        }
+    }
+
+    /// The choice for a device with `limits`: storage where it fits, else uniforms.
+    pub fn for_limits(limits: &wgpu::Limits) -> ParamSpace {
+        if limits.max_storage_buffers_per_shader_stage >= ParamSpace::Storage.storage_per_stage() {
+            ParamSpace::Storage
+        } else {
+            ParamSpace::Uniform
+        }
+    }
+}
+
 /// How to open the device.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct GpuOptions {
@@ -55,6 +94,9 @@ pub struct GpuOptions {
     /// Bind at most this many bytes per storage binding (below the device's limit: tests
     /// of the chunking, or a safety margin).
     pub max_binding: Option<u64>,
+    /// Force where the passes read their parameters (default: [`ParamSpace::for_limits`]);
+    /// tests run the uniform choice of the browser on a native device.
+    pub params: Option<ParamSpace>,
 }
 
 /// What the device offers, as the backend uses it.
@@ -85,6 +127,8 @@ pub struct DeviceCaps {
     pub max_workgroups_per_dim: u32,
     /// Storage buffers per shader stage.
     pub max_storage_buffers_per_stage: u32,
+    /// Where the passes read their parameters.
+    pub params: ParamSpace,
 }
 
 /// An open device with its queue and capabilities.
@@ -100,6 +144,10 @@ pub struct Gpu {
     max_binding: Option<u64>,
     lost: Arc<AtomicBool>,
     lost_reason: Arc<Mutex<String>>,
+    /// In the browser, where nothing may wait on the device: the first error a popped scope
+    /// caught after its step returned, reported by the next step ([`Scope::pop`]).
+    #[cfg_attr(not(target_arch = "wasm32"), allow(dead_code))]
+    deferred: Arc<Mutex<Option<GpuError>>>,
 }
 
 /// The features of [`Tier::Key64`].
@@ -171,7 +219,8 @@ impl Gpu {
                 required |= wgpu::Features::SHADER_INT64_ATOMIC_ALL_OPS;
             }
         }
-        if timestamps {
+        // Per-pass timestamps natively; not in the browser, whose frames are never timed per pass.
+        if timestamps && !cfg!(target_arch = "wasm32") {
             required |= wgpu::Features::TIMESTAMP_QUERY;
         }
         Ok(wgpu::DeviceDescriptor {
@@ -228,7 +277,12 @@ impl Gpu {
         }
         // Errors outside an error scope would panic in wgpu's default handler; every step of
         // this crate runs inside scopes, so what lands here is logged, not fatal.
-        device.on_uncaptured_error(Arc::new(|e| eprintln!("pbvr-gpu: uncaptured wgpu error: {e}")));
+        device.on_uncaptured_error(Arc::new(|e| {
+            #[cfg(not(target_arch = "wasm32"))]
+            eprintln!("pbvr-gpu: uncaptured wgpu error: {e}");
+            #[cfg(target_arch = "wasm32")]
+            web_sys::console::error_1(&format!("pbvr-gpu: uncaptured wgpu error: {e}").into());
+        }));
         let caps = DeviceCaps {
             adapter: info.name.clone(),
             backend: format!("{:?}", info.backend).to_lowercase(),
@@ -242,6 +296,7 @@ impl Gpu {
             max_buffer: limits.max_buffer_size,
             max_workgroups_per_dim: limits.max_compute_workgroups_per_dimension,
             max_storage_buffers_per_stage: limits.max_storage_buffers_per_shader_stage,
+            params: options.params.unwrap_or_else(|| ParamSpace::for_limits(&limits)),
         };
         Ok(Gpu {
             device,
@@ -251,6 +306,7 @@ impl Gpu {
             max_binding: options.max_binding,
             lost,
             lost_reason,
+            deferred: Arc::new(Mutex::new(None)),
         })
     }
 
@@ -307,17 +363,43 @@ impl Scope {
         Scope { oom, val }
     }
 
-    /// Pops them: an error caught, or device loss, becomes a [`GpuError`].
+    /// Pops them: an error caught, or device loss, becomes a [`GpuError`]. Natively this
+    /// waits for the scopes' results. In the browser nothing may block on the device: the
+    /// scopes are popped at once and their results, when they come, are kept for the next
+    /// step on `gpu` to report (so a failed frame is reported one step late, never lost).
     pub fn pop(self, gpu: &Gpu, during: &'static str) -> Result<()> {
-        let v = pollster::block_on(self.val.pop());
-        let o = pollster::block_on(self.oom.pop());
-        gpu.check_lost()?;
-        if let Some(e) = o {
-            return Err(GpuError::OutOfMemory { during, message: e.to_string() });
+        #[cfg(not(target_arch = "wasm32"))]
+        {
+            let v = pollster::block_on(self.val.pop());
+            let o = pollster::block_on(self.oom.pop());
+            gpu.check_lost()?;
+            Scope::error_of(o, v, during).map_or(Ok(()), Err)
         }
-        if let Some(e) = v {
-            return Err(GpuError::Validation { during, message: e.to_string() });
+        #[cfg(target_arch = "wasm32")]
+        {
+            let (v, o) = (self.val.pop(), self.oom.pop());
+            let slot = Arc::clone(&gpu.deferred);
+            wasm_bindgen_futures::spawn_local(async move {
+                let (v, o) = (v.await, o.await);
+                if let Some(e) = Scope::error_of(o, v, during) {
+                    if let Ok(mut s) = slot.lock() {
+                        s.get_or_insert(e);
+                    }
+                }
+            });
+            gpu.check_lost()?;
+            match gpu.deferred.lock().ok().and_then(|mut s| s.take()) {
+                Some(e) => Err(e),
+                None => Ok(()),
+            }
         }
-        Ok(())
+    }
+
+    /// The error of a scope's results (out of memory first).
+    fn error_of(oom: Option<wgpu::Error>, val: Option<wgpu::Error>, during: &'static str) -> Option<GpuError> {
+        if let Some(e) = oom {
+            return Some(GpuError::OutOfMemory { during, message: e.to_string() });
+        }
+        val.map(|e| GpuError::Validation { during, message: e.to_string() })
     }
 }

@@ -17,7 +17,7 @@
 //! every group and keeping its rows. A pixel row that exceeds a binding, or a
 //! whole-mesh array that does, is a [`GpuError::TooLarge`].
 
-use crate::device_caps::{Gpu, GpuOptions, Scope, Tier};
+use crate::device_caps::{Gpu, GpuOptions, ParamSpace, Scope, Tier};
 use crate::error::{bytes, GpuError, Result};
 use crate::passes::count::CountPass;
 use crate::passes::plan::PlanPass;
@@ -38,7 +38,7 @@ use pbvr_kernels::resolve::subpixel_weight;
 use std::collections::VecDeque;
 use std::sync::atomic::{AtomicU8, Ordering};
 use std::sync::Arc;
-use std::time::Instant;
+use web_time::Instant;
 use wgpu::BufferUsages as U;
 
 /// Most candidates of one dispatch group in one ensemble (u32 offsets with room to spare).
@@ -53,11 +53,6 @@ const FIRST_PIECES: u32 = 1 << 14;
 /// Bytes of an entry (two vec4<u32>) and of a piece's geometry (five vec4).
 const ENTRY_BYTES: u64 = 32;
 const GEOM_BYTES: u64 = 80;
-
-/// Storage buffers the splat pass binds in one stage (its frame, group and band parameters,
-/// tables, offsets, entries, tetrahedra, scalars, points, counters and keys): the device must
-/// allow as many (`max_storage_buffers_per_shader_stage`; the default limit is 8).
-const STORAGE_PER_STAGE: u32 = 11;
 
 /// Statistics read-backs of resident frames in flight at most (more waits for the oldest).
 const IN_FLIGHT: usize = 4;
@@ -214,6 +209,15 @@ struct Inflight {
     base: FrameBase,
 }
 
+/// A picture read-back that does not wait ([`GpuBackend::request_resident`]): its staging
+/// buffer, bytes, scale and map state (0 pending, 1 mapped, 2 failed).
+struct PictureRead {
+    staging: wgpu::Buffer,
+    bytes: u64,
+    scale: f32,
+    state: Arc<AtomicU8>,
+}
+
 /// What a frame's counters are read against.
 #[derive(Clone, Copy, Debug)]
 struct FrameBase {
@@ -260,6 +264,8 @@ pub struct GpuBackend {
     inflight: VecDeque<Inflight>,
     /// Staging buffers of resident frames' counters, free for reuse.
     spare: Vec<wgpu::Buffer>,
+    /// The picture read-back in flight, if one was requested.
+    reading: Option<PictureRead>,
     late: Counted,
     exact: bool,
     target: Option<Target>,
@@ -291,11 +297,15 @@ impl GpuBackend {
     /// The backend on a device opened elsewhere (a window that shares it: [`Gpu::from_device`]);
     /// compiles the passes.
     pub fn on(gpu: Gpu) -> Result<GpuBackend> {
-        let have = gpu.device.limits().max_storage_buffers_per_shader_stage;
-        if have < STORAGE_PER_STAGE {
+        let limits = gpu.device.limits();
+        let params = gpu.caps.params;
+        let (have, need) = (limits.max_storage_buffers_per_shader_stage, params.storage_per_stage());
+        let uniforms = limits.max_uniform_buffers_per_shader_stage;
+        if have < need || (params == ParamSpace::Uniform && uniforms < 3) {
             return Err(GpuError::Unsupported {
                 what: format!(
-                    "a device with {have} storage buffers per shader stage (the splat pass binds {STORAGE_PER_STAGE})"
+                    "a device with {have} storage and {uniforms} uniform buffers per shader stage (the splat pass \
+                     binds {need} storage buffers, and 3 uniforms when its parameters are uniforms)"
                 ),
                 advice: "open the device with the adapter's limits (Gpu::device_descriptor), or use --backend cpu",
             });
@@ -305,14 +315,14 @@ impl GpuBackend {
         let passes = gpu.scoped("compiling the passes", || {
             let d = &gpu.device;
             Ok((
-                ProjectPass::new(d),
-                PlanPass::new(d),
-                SplitPass::new(d),
-                CountPass::new(d),
+                ProjectPass::new(d, params),
+                PlanPass::new(d, params),
+                SplitPass::new(d, params),
+                CountPass::new(d, params),
                 ScanPass::new(d),
-                SplatPass::new(d, tier, layers64),
-                ResolvePass::new(d),
-                PresentPass::new(d),
+                SplatPass::new(d, params, tier, layers64),
+                ResolvePass::new(d, params),
+                PresentPass::new(d, params),
             ))
         })?;
         let (project, plan, split, count, scan, splat, resolve, present) = passes;
@@ -339,6 +349,7 @@ impl GpuBackend {
             piece_cap: FIRST_PIECES,
             inflight: VecDeque::new(),
             spare: Vec::new(),
+            reading: None,
             late: Counted::default(),
             exact: false,
             target: None,
@@ -1213,33 +1224,103 @@ impl GpuBackend {
 
     /// Reads the running picture of the last draw, times `scale`, into `out` (W × H).
     pub fn read_resident(&mut self, scale: f32, out: &mut [[f32; 3]]) -> Result<()> {
+        let (staging, bytes) = self.start_read(scale, out.len())?;
+        let data = map_wait(&self.gpu, &staging, bytes)?;
+        self.finish_read(&data, scale, out);
+        Ok(())
+    }
+
+    /// Starts reading the running picture of the last draw, times `scale`, without waiting
+    /// (the browser, where nothing may block on the device); [`GpuBackend::poll_resident`]
+    /// gives it once the device has copied it. A read already in flight is replaced.
+    pub fn request_resident(&mut self, scale: f32) -> Result<()> {
+        let pixels = self.running.map_or(0, |(w, h)| w as usize * h as usize);
+        let (staging, bytes) = self.start_read(scale, pixels)?;
+        let state = Arc::new(AtomicU8::new(0));
+        {
+            let state = state.clone();
+            staging.slice(0..bytes.next_multiple_of(4).max(4)).map_async(wgpu::MapMode::Read, move |res| {
+                state.store(if res.is_ok() { 1 } else { 2 }, Ordering::SeqCst);
+            });
+        }
+        self.reading = Some(PictureRead { staging, bytes, scale, state });
+        Ok(())
+    }
+
+    /// The picture [`GpuBackend::request_resident`] asked for, into `out` (the running
+    /// picture's W × H) once it has come back: true then, false while it is on its way.
+    pub fn poll_resident(&mut self, out: &mut [[f32; 3]]) -> Result<bool> {
+        let _ = self.gpu.device.poll(wgpu::PollType::Poll);
+        self.gpu.check_lost()?;
+        let Some(r) = &self.reading else {
+            return Err(GpuError::Unsupported {
+                what: "polling a picture never asked for".into(),
+                advice: "request it first",
+            });
+        };
+        match r.state.load(Ordering::SeqCst) {
+            0 => Ok(false),
+            1 => {
+                let r = self.reading.take().expect("checked above");
+                let size = r.bytes.next_multiple_of(4).max(4);
+                let mut data = r
+                    .staging
+                    .slice(0..size)
+                    .get_mapped_range()
+                    .map_err(|e| GpuError::Readback { what: "the picture", message: format!("{e:?}") })?
+                    .to_vec();
+                r.staging.unmap();
+                data.truncate(r.bytes as usize);
+                let pixels = data.len() / if self.exact { 12 } else { 4 };
+                if out.len() != pixels {
+                    return Err(GpuError::Unsupported {
+                        what: format!("a {pixels}-pixel picture read into {} pixels", out.len()),
+                        advice: "pass a picture of the last frame's size",
+                    });
+                }
+                self.finish_read(&data, r.scale, out);
+                Ok(true)
+            }
+            _ => {
+                self.reading = None;
+                Err(GpuError::Readback { what: "the picture", message: "mapping the read-back failed".into() })
+            }
+        }
+    }
+
+    /// Checks `pixels` against the running picture and copies it (times `scale`, or exact)
+    /// into a staging buffer: one submission. The staging buffer and its bytes.
+    fn start_read(&mut self, scale: f32, pixels: usize) -> Result<(wgpu::Buffer, u64)> {
         let Some((pw, ph)) = self.running else {
             return Err(GpuError::Unsupported {
                 what: "reading a picture before any draw".into(),
                 advice: "draw first",
             });
         };
-        let pixels = pw as u64 * ph as u64;
-        if out.len() as u64 != pixels {
+        let running = pw as u64 * ph as u64;
+        if pixels as u64 != running {
             return Err(GpuError::Unsupported {
-                what: format!("reading the {pw}x{ph} running picture into {} pixels", out.len()),
+                what: format!("reading the {pw}x{ph} running picture into {pixels} pixels"),
                 advice: "pass a picture of the last frame's size",
             });
         }
         let d = self.gpu.device.clone();
         let scope = Scope::push(&self.gpu);
         let mut enc = d.create_command_encoder(&Default::default());
-        let (staging, bytes) = self.read_running(&mut enc, pixels, Some(if self.exact { 1.0 } else { scale }))?;
+        let read = self.read_running(&mut enc, running, Some(if self.exact { 1.0 } else { scale }))?;
         self.gpu.queue.submit([enc.finish()]);
         scope.pop(&self.gpu, "reading the picture")?;
-        let data = map_wait(&self.gpu, &staging, bytes)?;
-        self.unpack(&data, out);
+        Ok(read)
+    }
+
+    /// A read-back's bytes into `out`, times `scale` where the read was exact.
+    fn finish_read(&self, data: &[u8], scale: f32, out: &mut [[f32; 3]]) {
+        self.unpack(data, out);
         if self.exact && scale != 1.0 {
             for p in out.iter_mut() {
                 *p = p.map(|c| c * scale);
             }
         }
-        Ok(())
     }
 }
 

@@ -30,7 +30,7 @@ pub mod resident;
 pub mod timing;
 
 pub use auto::AutoBackend;
-pub use device_caps::{DeviceCaps, Gpu, GpuOptions, Tier};
+pub use device_caps::{DeviceCaps, Gpu, GpuOptions, ParamSpace, Tier};
 pub use error::{GpuError, Result};
 pub use frame::{GpuBackend, GpuStats};
 /// The wgpu this crate is built on (a caller sharing the device, like the viewer, names its types).
@@ -100,6 +100,14 @@ impl Backend for GpuBackend {
 
     fn read_picture(&mut self, scale: f32, out: &mut [[f32; 3]]) -> pbvr_core::Result<()> {
         self.read_resident(scale, out).map_err(to_core)
+    }
+
+    fn request_picture(&mut self, scale: f32) -> pbvr_core::Result<()> {
+        self.request_resident(scale).map_err(to_core)
+    }
+
+    fn poll_picture(&mut self, _scale: f32, out: &mut [[f32; 3]]) -> pbvr_core::Result<bool> {
+        self.poll_resident(out).map_err(to_core)
     }
 
     fn as_any_mut(&mut self) -> &mut dyn std::any::Any {

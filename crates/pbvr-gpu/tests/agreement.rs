@@ -11,7 +11,7 @@ use pbvr_core::backend::CpuBackend;
 use pbvr_core::generate::Block;
 use pbvr_core::TransferFunction;
 use pbvr_core::{Camera, Frame, Mesh, Mode, PbvrSettings, Picture, Projection, Scene};
-use pbvr_gpu::{render_scene, GpuBackend, GpuOptions, Tier};
+use pbvr_gpu::{render_scene, GpuBackend, GpuOptions, ParamSpace, Tier};
 use std::path::PathBuf;
 
 fn backend(tier: Option<Tier>) -> Frame<GpuBackend> {
@@ -174,6 +174,33 @@ fn portable_tier_agrees_too() {
     let (mesh, mut scene) = block_scene(Projection::Perspective { view_angle: 40.0 }, Mode::Physical);
     scene.pbvr.depth_enhancement = true;
     compare(&mut gpu, &mesh, &scene, "block physical key32 depth enhancement");
+}
+
+#[test]
+fn the_browsers_choice_of_uniform_parameters_draws_the_same() {
+    // WebGPU's default allows 8 storage buffers a stage: there the parameters are uniforms
+    // and the key is the portable one. The same shaders read the same values, so the
+    // pictures are identical to the storage choice's, and agree with the CPU's.
+    let open = |params| match GpuBackend::new(GpuOptions {
+        tier: Some(Tier::Key32),
+        params: Some(params),
+        ..Default::default()
+    }) {
+        Ok(b) => Frame::new(b),
+        Err(e) => panic!("GPU tests need a working adapter (CI: lavapipe, WGPU_BACKEND=vulkan): {e}"),
+    };
+    let mut uniform = open(ParamSpace::Uniform);
+    let mut storage = open(ParamSpace::Storage);
+    assert_eq!(uniform.backend().gpu.caps.params, ParamSpace::Uniform);
+    let (mesh, mut scene) = shared_scene("rfa.json", 200, 140);
+    scene.pbvr.particles = Some(800_000);
+    for mode in [Mode::Paper, Mode::Physical] {
+        scene.pbvr.mode = Some(mode);
+        compare(&mut uniform, &mesh, &scene, &format!("rfa {mode:?} key32, uniform parameters"));
+        let (a, _, _) = render_scene(&mut uniform, &mesh, &scene).unwrap();
+        let (b, _, _) = render_scene(&mut storage, &mesh, &scene).unwrap();
+        assert!(a.to_rgb8() == b.to_rgb8(), "{mode:?}: uniform and storage parameters drew different pictures");
+    }
 }
 
 #[test]

@@ -20,7 +20,7 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::mpsc::{Receiver, TryRecvError};
 use std::sync::{Arc, Mutex};
-use std::time::Instant;
+use web_time::Instant;
 
 /// Bins of the field histogram under the opacity editor.
 const HISTOGRAM_BINS: usize = 64;
@@ -35,9 +35,18 @@ enum Loaded {
     Failed(String),
 }
 
-/// The background loader of the remaining volumes.
+/// Where the loader's files come from.
+enum Source {
+    /// Read from the file system by a thread of their own (the desktop).
+    #[cfg_attr(target_arch = "wasm32", allow(dead_code))]
+    Thread(Receiver<Loaded>),
+    /// Given as bytes (the browser, one thread): one parsed per frame.
+    Bytes(std::collections::VecDeque<(f64, PathBuf, Vec<u8>)>),
+}
+
+/// The loader of the remaining volumes.
 struct Loader {
-    rx: Receiver<Loaded>,
+    source: Source,
     total: usize,
     done: usize,
     /// Progress of the file being read, in thousandths.
@@ -45,6 +54,7 @@ struct Loader {
 }
 
 impl Loader {
+    #[cfg_attr(target_arch = "wasm32", allow(dead_code))]
     fn spawn(files: Vec<(f64, PathBuf)>, ctx: egui::Context) -> Loader {
         let (tx, rx) = std::sync::mpsc::channel();
         let progress = Arc::new(AtomicU64::new(0));
@@ -66,13 +76,47 @@ impl Loader {
                 ctx.request_repaint();
             }
         });
-        Loader { rx, total, done: 0, progress }
+        Loader { source: Source::Thread(rx), total, done: 0, progress }
+    }
+
+    /// Files given as bytes (time, name, contents), parsed one a frame on the caller's thread.
+    fn from_bytes(files: Vec<(f64, PathBuf, Vec<u8>)>) -> Loader {
+        let total = files.len();
+        Loader { source: Source::Bytes(files.into()), total, done: 0, progress: Arc::new(AtomicU64::new(0)) }
+    }
+
+    /// The next message, if one is ready; None when nothing is (yet), and `Err` once done.
+    fn next(&mut self) -> std::result::Result<Option<Loaded>, ()> {
+        match &mut self.source {
+            Source::Thread(rx) => match rx.try_recv() {
+                Ok(m) => Ok(Some(m)),
+                Err(TryRecvError::Empty) => Ok(None),
+                Err(TryRecvError::Disconnected) => Err(()),
+            },
+            Source::Bytes(q) => {
+                let Some((time, path, bytes)) = q.pop_front() else { return Err(()) };
+                Ok(Some(match pbvr_core::io::load_bytes(&path, &bytes, &|_| {}) {
+                    Ok(l) => Loaded::Volume(Volume { mesh: Arc::new(l.mesh), path: Some(path), time }),
+                    Err(e) => Loaded::Failed(format!("{}: {e}", path.display())),
+                }))
+            }
+        }
     }
 
     fn fraction(&self) -> f32 {
         let part = self.progress.load(Ordering::Relaxed) as f32 / 1000.0;
         ((self.done as f32 + part) / self.total.max(1) as f32).min(1.0)
     }
+}
+
+/// Saves a named file: the desktop writes it (atomically), the browser downloads it.
+pub type SaveFn = Arc<dyn Fn(&Path, &[u8]) -> Result<()> + Send + Sync>;
+
+/// The desktop's [`SaveFn`]: writes the file.
+pub fn save_to_disk() -> SaveFn {
+    Arc::new(|path, bytes| {
+        pbvr_core::io::write_atomic(path, bytes).with_context(|| format!("saving {}", path.display()))
+    })
 }
 
 /// The state of a scripted run.
@@ -127,6 +171,40 @@ pub struct ViewerApp {
     close_after_shot: Option<u32>,
     /// The error that ends a scripted run (the process then exits 1).
     failure: Arc<Mutex<Option<String>>>,
+    /// Where screenshots and scenes go.
+    save: SaveFn,
+    /// A line shown above the controls (the browser's CPU fallback says why).
+    notice: Option<String>,
+    /// Frames that drew particles.
+    frames: u64,
+    /// The last failed load or render (None after a successful load).
+    error: Option<String>,
+    /// Files opened in the window (dropped or given by the page), waiting for the next frame.
+    opened: Vec<(PathBuf, Vec<u8>)>,
+    /// A screenshot asked for with the button: its path, written once the picture is read
+    /// back (without waiting on the device).
+    pending_shot: Option<PathBuf>,
+    /// The render size of files opened here ([`ViewerApp::set_image_size`]).
+    image_size: Option<(u32, u32)>,
+    /// The window's context, for [`ViewerApp::wake`] (known once embedded).
+    ctx: Option<egui::Context>,
+    /// Who reads dropped files, when not this window ([`ViewerApp::on_drop`]).
+    on_drop: Option<Box<dyn FnMut(Vec<egui::DroppedFileHandle>)>>,
+}
+
+/// What [`ViewerApp::status`] reports.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct Status {
+    /// Frames that drew particles.
+    pub frames: u64,
+    /// The backend's name (`cpu`, `gpu`).
+    pub backend: String,
+    /// Milliseconds of the last frame that drew.
+    pub last_frame_ms: f64,
+    /// Ensembles in the shown picture once the view rests (0 while it moves).
+    pub ensembles_at_rest: u32,
+    /// The last failed load or render, None after a successful load.
+    pub error: Option<String>,
 }
 
 /// Which backend draws the frames.
@@ -162,7 +240,7 @@ pub struct Start {
 
 /// The backend on the window's wgpu device: the window and the renderer share one device
 /// (opened with the features and limits `pbvr_gpu::Gpu::device_descriptor` asks for).
-fn backend_on(cc: &eframe::CreationContext<'_>, choice: BackendChoice) -> Result<Box<dyn Backend>> {
+pub fn backend_on(cc: &eframe::CreationContext<'_>, choice: BackendChoice) -> Result<Box<dyn Backend>> {
     let gpu = || -> Result<Box<dyn Backend>> {
         let rs = cc.wgpu_render_state.as_ref().ok_or_else(|| anyhow!("the window has no wgpu device"))?;
         let gpu = Gpu::from_device(&rs.adapter, rs.device.clone(), rs.queue.clone(), GpuOptions::default())?;
@@ -183,15 +261,18 @@ const PANEL_WIDTH: f32 = 320.0;
 /// The box the picture is fitted into in a default window, points: the window's paint costs
 /// time per pixel on software rasterisers (lavapipe: about 50 ns, so this box is ~25 ms), and
 /// a larger window is one drag away.
+#[cfg(not(target_arch = "wasm32"))]
 const DEFAULT_PICTURE_BOX: [f32; 2] = [800.0, 560.0];
 
 /// The default inner size of the window for a `w` × `h` picture: the picture fitted into
 /// [`DEFAULT_PICTURE_BOX`] beside the side panel, at least 480 high for the panel.
+#[cfg(not(target_arch = "wasm32"))]
 fn default_window(w: f32, h: f32) -> [f32; 2] {
     let fit = (DEFAULT_PICTURE_BOX[0] / w).min(DEFAULT_PICTURE_BOX[1] / h).min(1.0);
     [(w * fit).round() + PANEL_WIDTH, (h * fit).round().max(480.0)]
 }
 
+#[cfg(not(target_arch = "wasm32"))]
 /// eframe's options: the wgpu renderer, its device asked for with what the GPU backend needs
 /// (so that the backend can share it), the window sized to the picture and the side panel.
 fn native_options(window: [f32; 2], vsync: bool) -> eframe::NativeOptions {
@@ -211,7 +292,7 @@ fn native_options(window: [f32; 2], vsync: bool) -> eframe::NativeOptions {
 
 /// `setup` with its device asked for with what the GPU backend needs (its features and the
 /// adapter's own limits: `Gpu::device_descriptor`), else as `setup` asked.
-fn shared_device(mut setup: egui_wgpu::WgpuSetupCreateNew) -> egui_wgpu::WgpuSetupCreateNew {
+pub fn shared_device(mut setup: egui_wgpu::WgpuSetupCreateNew) -> egui_wgpu::WgpuSetupCreateNew {
     let egui_default = Arc::clone(&setup.device_descriptor);
     setup.device_descriptor = Arc::new(move |adapter| match Gpu::device_descriptor(adapter, GpuOptions::default()) {
         Ok(d) => d,
@@ -220,6 +301,7 @@ fn shared_device(mut setup: egui_wgpu::WgpuSetupCreateNew) -> egui_wgpu::WgpuSet
     setup
 }
 
+#[cfg(not(target_arch = "wasm32"))]
 /// eframe's error in words a user can act on: what is missing, and what to do.
 fn window_error(e: &str) -> String {
     let advice = if e.contains("DISPLAY") {
@@ -234,6 +316,7 @@ fn window_error(e: &str) -> String {
     format!("the window failed ({e}): {advice}")
 }
 
+#[cfg(not(target_arch = "wasm32"))]
 /// Opens the window on `start`, loads the remaining files in the background, and runs the
 /// script if given; returns when the window is closed (an error if the script failed).
 pub fn run_window(start: Start) -> Result<()> {
@@ -336,6 +419,142 @@ impl ViewerApp {
             failure,
             window_shot: None,
             close_after_shot: None,
+            save: save_to_disk(),
+            notice: None,
+            frames: 0,
+            error: None,
+            opened: Vec::new(),
+            pending_shot: None,
+            on_drop: None,
+            ctx: None,
+            image_size: None,
+        }
+    }
+
+    /// A window on `session` for a host other than `pbvr view` (the web page): no script,
+    /// files saved by `save`, `notice` shown above the controls, `ctx` woken when a host's
+    /// call changes something ([`ViewerApp::wake`]).
+    pub fn embedded(session: Session, save: SaveFn, notice: Option<String>, ctx: egui::Context) -> ViewerApp {
+        let mut app = ViewerApp::new(session, None, None, Arc::new(Mutex::new(None)));
+        app.save = save;
+        app.notice = notice;
+        app.ctx = Some(ctx);
+        app
+    }
+
+    /// More volumes to switch between, given as bytes (time, name, contents): parsed one a
+    /// frame (a series' later members).
+    pub fn load_more(&mut self, files: Vec<(f64, PathBuf, Vec<u8>)>) {
+        if !files.is_empty() {
+            self.loader = Some(Loader::from_bytes(files));
+            self.wake();
+        }
+    }
+
+    /// Asks for a frame soon (after a host's call: files opened, a picture asked for).
+    pub fn wake(&self) {
+        if let Some(c) = &self.ctx {
+            c.request_repaint();
+        }
+    }
+
+    /// Shows `msg` as a failed load's error (a host that could not fetch a file) and keeps it
+    /// for [`ViewerApp::status`] until a load succeeds.
+    pub fn report_error(&mut self, msg: String) {
+        self.status = format!("open failed: {msg}");
+        self.error = Some(msg);
+        self.wake();
+    }
+
+    /// The render size of the files opened from now on (None: their scenes' own; the page's
+    /// `?size=`).
+    pub fn set_image_size(&mut self, size: Option<(u32, u32)>) {
+        self.image_size = size;
+    }
+
+    /// Whether files given to [`ViewerApp::open_files`] wait for the next frame.
+    pub fn opening(&self) -> bool {
+        !self.opened.is_empty()
+    }
+
+    /// Keeps frames on the device and shows them from there when the session's backend is
+    /// the GPU's on the window's device (`render_state`).
+    pub fn make_resident(&mut self, render_state: Option<&egui_wgpu::RenderState>) {
+        self.show_resident(render_state);
+    }
+
+    /// The session shown.
+    pub fn session(&self) -> &Session {
+        &self.session
+    }
+
+    /// For scripts (the web page's `pbvr.status()`): frames drawn, backend, last frame's ms,
+    /// the ensembles of the shown picture once the view is at rest (0 while it moves), and
+    /// the last failed load or render.
+    pub fn status(&self) -> Status {
+        let at_rest = self.last_info.as_ref().is_some_and(|i| i.rest || !i.drew);
+        Status {
+            frames: self.frames,
+            backend: self.session.backend_name(),
+            last_frame_ms: self.last_ms,
+            ensembles_at_rest: if at_rest { self.session.ensembles() } else { 0 },
+            error: self.error.clone(),
+        }
+    }
+
+    /// The scene of the shown picture as a scene file's text ([`Session::scene_text`]).
+    pub fn scene_text(&self) -> Result<String> {
+        self.session.scene_text()
+    }
+
+    /// Asks for the shown picture (see [`Session::request_picture`]).
+    pub fn request_picture(&mut self) -> Result<()> {
+        self.session.request_picture()
+    }
+
+    /// The picture asked for, as PNG bytes, once it is on the host.
+    pub fn poll_picture_png(&mut self) -> Result<Option<Vec<u8>>> {
+        match self.session.poll_picture()? {
+            Some(p) => Ok(Some(pbvr_core::io::encode_png(&p.to_rgb8(), p.width, p.height)?)),
+            None => Ok(None),
+        }
+    }
+
+    /// Opens files given as bytes (name, contents) at the next frame: a mesh, a `.pvd`
+    /// series with its members, or several meshes to switch between ([`crate::open_files`]).
+    pub fn open_files(&mut self, files: Vec<(PathBuf, Vec<u8>)>) {
+        self.opened = files;
+        self.wake();
+    }
+
+    /// Opens what [`ViewerApp::open_files`] left, in place of what was shown; an error is
+    /// shown and kept for [`ViewerApp::status`], and the old volume stays.
+    fn open_pending(&mut self) {
+        let files = std::mem::take(&mut self.opened);
+        if files.is_empty() {
+            return;
+        }
+        let size = self.image_size;
+        let r = crate::open_files(files).and_then(|(volume, mut scene, rest)| {
+            if let Some((w, h)) = size {
+                scene.camera = crate::with_image_size(&scene.camera, w, h)?;
+            }
+            self.session.reopen(vec![volume], scene)?;
+            Ok(rest)
+        });
+        match r {
+            Ok(rest) => {
+                self.loader = (!rest.is_empty()).then(|| Loader::from_bytes(rest));
+                self.error = None;
+                self.status = String::new();
+                self.histogram_key = (usize::MAX, String::new());
+                self.playing = false;
+            }
+            Err(e) => {
+                let msg = format!("{e:#}");
+                self.status = format!("open failed: {msg}");
+                self.error = Some(msg);
+            }
         }
     }
 
@@ -363,32 +582,38 @@ impl ViewerApp {
     fn poll_loader(&mut self) {
         let Some(l) = &mut self.loader else { return };
         loop {
-            match l.rx.try_recv() {
-                Ok(Loaded::Volume(v)) => {
+            match l.next() {
+                Ok(Some(Loaded::Volume(v))) => {
                     l.done += 1;
                     self.session.add_volume(v);
                 }
-                Ok(Loaded::Failed(msg)) => {
+                Ok(Some(Loaded::Failed(msg))) => {
                     l.done += 1;
                     self.status = format!("load failed: {msg}");
+                    self.error = Some(msg);
                 }
-                Err(TryRecvError::Empty) => break,
-                Err(TryRecvError::Disconnected) => {
+                Ok(None) => break,
+                Err(()) => {
                     self.loader = None;
                     break;
                 }
+            }
+            if matches!(l.source, Source::Bytes(_)) {
+                break;
             }
         }
     }
 
     /// Saves the shown picture to `path` (the picture as rendered, not the window).
     fn screenshot(&mut self, path: &Path) -> Result<()> {
-        self.session.read_picture()?.save_png(path).map_err(|e| anyhow!("screenshot {}: {e}", path.display()))
+        let p = self.session.read_picture()?;
+        let png = pbvr_core::io::encode_png(&p.to_rgb8(), p.width, p.height)?;
+        (self.save)(path, &png).map_err(|e| anyhow!("screenshot {}: {e:#}", path.display()))
     }
 
     /// Writes the scene that reproduces the shown picture with `pbvr render`.
     fn save_scene(&self, path: &Path) -> Result<()> {
-        self.session.save_scene(path)
+        (self.save)(path, self.session.scene_text()?.as_bytes())
     }
 
     /// One scripted frame: logs the last one, moves the camera, or ends the run. Returns
@@ -609,6 +834,10 @@ impl ViewerApp {
     /// The side panel; returns whether something changed that needs a new budgeted frame.
     fn side_panel(&mut self, ui: &mut egui::Ui) -> bool {
         let mut changed = false;
+        if let Some(n) = &self.notice {
+            ui.colored_label(Color32::from_rgb(255, 200, 80), n);
+            ui.separator();
+        }
         ui.heading("Frame");
         let mut target = self.session.controller.target_ms;
         ui.horizontal(|ui| {
@@ -691,10 +920,10 @@ impl ViewerApp {
             ui.text_edit_singleline(&mut self.screenshot_path).labelled_by(l.id);
             if ui.button("Screenshot").clicked() {
                 let p = PathBuf::from(&self.screenshot_path);
-                self.status = match self.screenshot(&p) {
-                    Ok(()) => format!("saved {}", p.display()),
-                    Err(e) => format!("{e:#}"),
-                };
+                match self.session.request_picture() {
+                    Ok(()) => self.pending_shot = Some(p),
+                    Err(e) => self.status = format!("{e:#}"),
+                }
             }
         });
         ui.horizontal(|ui| {
@@ -713,6 +942,52 @@ impl ViewerApp {
             ui.label(&self.status);
         }
         changed
+    }
+
+    /// Reads dropped files from the file system and opens them (the desktop; the browser reads
+    /// them asynchronously: [`ViewerApp::on_drop`]).
+    fn read_dropped(&mut self, dropped: Vec<egui::DroppedFileHandle>) {
+        #[cfg(not(target_arch = "wasm32"))]
+        {
+            let mut files = Vec::new();
+            for f in dropped {
+                match f.bytes() {
+                    Ok(b) => files.push((f.path().to_path_buf(), b)),
+                    Err(e) => self.error = Some(format!("{}: {e}", f.path().display())),
+                }
+            }
+            self.open_files(files);
+        }
+        #[cfg(target_arch = "wasm32")]
+        {
+            let _ = dropped;
+            self.status = "dropped files need a reader (ViewerApp::on_drop)".into();
+        }
+    }
+
+    /// Hands dropped files to `f` instead of reading them here (the browser reads them
+    /// asynchronously, then calls [`ViewerApp::open_files`]).
+    pub fn on_drop(&mut self, f: Box<dyn FnMut(Vec<egui::DroppedFileHandle>)>) {
+        self.on_drop = Some(f);
+    }
+
+    /// Writes the screenshot the button asked for once its picture has come back.
+    fn poll_shot(&mut self) {
+        let Some(path) = self.pending_shot.clone() else { return };
+        let png = match self.poll_picture_png() {
+            Ok(None) => return,
+            Ok(Some(png)) => png,
+            Err(e) => {
+                self.pending_shot = None;
+                self.status = format!("screenshot: {e:#}");
+                return;
+            }
+        };
+        self.pending_shot = None;
+        self.status = match (self.save)(&path, &png) {
+            Ok(()) => format!("saved {}", path.display()),
+            Err(e) => format!("{e:#}"),
+        };
     }
 
     fn show_volume(&mut self, i: usize) -> bool {
@@ -895,6 +1170,11 @@ impl ViewerApp {
 }
 
 impl eframe::App for ViewerApp {
+    #[cfg(target_arch = "wasm32")]
+    fn as_any_mut(&mut self) -> Option<&mut dyn std::any::Any> {
+        Some(&mut *self)
+    }
+
     fn clear_color(&self, visuals: &egui::Visuals) -> [f32; 4] {
         visuals.panel_fill.to_normalized_gamma_f32()
     }
@@ -911,7 +1191,17 @@ impl eframe::App for ViewerApp {
             }
             self.session.observe(ms);
         }
+        // Files dropped on the window: read from disk on the desktop, given as bytes in the browser.
+        let dropped: Vec<egui::DroppedFileHandle> = ctx.input(|i| i.raw.dropped_files.clone());
+        if !dropped.is_empty() {
+            match self.on_drop.as_mut() {
+                Some(f) => f(dropped),
+                None => self.read_dropped(dropped),
+            }
+        }
+        self.open_pending();
         self.poll_loader();
+        self.poll_shot();
         if self.playing
             && self.session.volumes().len() > 1
             && self.last_play.elapsed().as_secs_f64() >= 1.0 / self.play_fps
@@ -951,6 +1241,7 @@ impl eframe::App for ViewerApp {
         match self.session.step(moving) {
             Ok(info) => {
                 if info.drew {
+                    self.frames += 1;
                     self.upload(&ctx);
                 }
                 if let Some(st) = &info.stats {
@@ -960,12 +1251,18 @@ impl eframe::App for ViewerApp {
                 self.script_after(&info);
                 let busy = info.drew || moving;
                 self.last_info = Some(info);
-                if busy || self.scripted.is_some() || self.loader.is_some() || self.playing {
+                if busy
+                    || self.scripted.is_some()
+                    || self.loader.is_some()
+                    || self.playing
+                    || self.pending_shot.is_some()
+                {
                     ctx.request_repaint();
                 }
             }
             Err(e) => {
                 self.status = format!("render failed: {e:#}");
+                self.error = Some(format!("render failed: {e:#}"));
                 if self.scripted.is_some() {
                     self.fail(&ctx, format!("render failed: {e:#}"));
                 }

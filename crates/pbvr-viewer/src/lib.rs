@@ -151,6 +151,66 @@ pub fn open(args: &ViewArgs, load: LoadFn<'_>) -> Result<Opened> {
     Ok((Volume { mesh: Arc::new(mesh), path: Some(first_path), time: first_time }, scene, rest))
 }
 
+/// Files given as bytes (name, contents) in a set, found by the path a `.pvd` or `.pvtu`
+/// names: that exact path, else a file of the same name.
+fn lookup<'a>(files: &'a [(PathBuf, Vec<u8>)], path: &Path) -> Option<&'a [u8]> {
+    let exact = files.iter().find(|(p, _)| p == path);
+    let named = || files.iter().find(|(p, _)| p.file_name().is_some() && p.file_name() == path.file_name());
+    exact.or_else(named).map(|(_, b)| b.as_slice())
+}
+
+/// `camera` rendering `width` × `height` pixels (the view angle kept).
+pub fn with_image_size(camera: &pbvr_core::Camera, width: u32, height: u32) -> Result<pbvr_core::Camera> {
+    let c = camera;
+    Ok(pbvr_core::Camera::new(c.position, c.focal_point, c.view_up, c.projection, width, height)?)
+}
+
+/// What [`open_files`] gives: the first volume, its scene (ParaView's defaults on a bare
+/// mesh), and the files still to load (time, name, contents).
+pub type OpenedBytes = (Volume, Scene, Vec<(f64, PathBuf, Vec<u8>)>);
+
+/// The first volume and scene of files given as bytes (the browser's dropped or fetched
+/// files): the first file is the mesh (`.vtu`, `.vtk`, `.msh`, a `.pvtu` with its pieces
+/// among the files, or a `.pvd` with its members); further files are more volumes to switch
+/// between, unless they are the pieces or members the first names.
+pub fn open_files(files: Vec<(PathBuf, Vec<u8>)>) -> Result<OpenedBytes> {
+    let Some((first, bytes)) = files.first() else { bail!("no file given") };
+    let linked = |p: &Path| -> pbvr_core::Result<Vec<u8>> {
+        lookup(&files, p).map(<[u8]>::to_vec).ok_or_else(|| {
+            pbvr_core::Error::Refused(format!(
+                "{} names {}, which is not among the files given: open it together with {}",
+                first.display(),
+                p.display(),
+                first.display()
+            ))
+        })
+    };
+    let loaded = pbvr_core::io::load_bytes_with(first, bytes, &|_| {}, &linked)
+        .with_context(|| format!("mesh {}", first.display()))?;
+    let mut rest = Vec::new();
+    let mut first_path = first.clone();
+    let mut first_time = 0.0;
+    if let Some(series) = &loaded.report.series {
+        if let Some((t, p)) = series.first() {
+            first_path = p.clone();
+            first_time = *t;
+        }
+        for (t, p) in series.iter().skip(1) {
+            rest.push((*t, p.clone(), linked(p)?));
+        }
+    } else if !first.extension().is_some_and(|e| e.eq_ignore_ascii_case("pvtu")) {
+        for (i, (p, b)) in files.iter().enumerate().skip(1) {
+            rest.push((i as f64, p.clone(), b.clone()));
+        }
+    }
+    let cells_in_file: usize = loaded.report.cells_in.values().sum();
+    let mesh = loaded.mesh;
+    let (mut scene, _taken) = SceneSpec::bare(&first_path).complete(&mesh, cells_in_file, None)?;
+    scene.mesh = Some(first_path.clone());
+    Ok((Volume { mesh: Arc::new(mesh), path: Some(first_path), time: first_time }, scene, rest))
+}
+
+#[cfg(not(target_arch = "wasm32"))]
 /// Runs `pbvr view`: reads the first input with `load`, opens the window on the backend
 /// `--backend` names (the GPU shares the window's wgpu device; `auto` falls back to the CPU
 /// with a notice), runs the script if any, and returns when the window is closed.

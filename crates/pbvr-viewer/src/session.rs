@@ -19,7 +19,7 @@
 
 use crate::controller::{Controller, Knobs, Limits, Measurement};
 use anyhow::{bail, Context, Result};
-use pbvr_core::backend::{Backend, Draw, Output};
+use pbvr_core::backend::{Backend, CpuBackend, Draw, Output};
 use pbvr_core::{Control, Frame, Mesh, Mode, Picture, RenderStats, Scene};
 use pbvr_gpu::GpuBackend;
 use std::path::PathBuf;
@@ -80,6 +80,10 @@ pub struct Session {
     resident: bool,
     /// The host copy `shown` is older than the resident picture.
     stale: bool,
+    /// Resident pictures made so far (draws and recolours): a read asked for without
+    /// waiting ([`Session::request_picture`]) is of the one numbered here, at this scale.
+    generation: u64,
+    requested: Option<(u64, f32)>,
 }
 
 /// The start knobs: at most 1 M particles and level 2, so the first frame is quick.
@@ -129,6 +133,8 @@ impl Session {
             pending: None,
             resident: false,
             stale: false,
+            generation: 0,
+            requested: None,
         })
     }
 
@@ -211,6 +217,40 @@ impl Session {
         Ok(&self.shown)
     }
 
+    /// Asks for the shown picture without waiting on the device (the browser, where nothing
+    /// may block): [`Session::poll_picture`] gives it once it has come back. A host session
+    /// has it already.
+    pub fn request_picture(&mut self) -> Result<()> {
+        if self.resident && self.stale {
+            let scale = 1.0 / self.ensembles.max(1) as f32;
+            self.frame.backend_mut().request_picture(scale).context("reading the picture back")?;
+            self.requested = Some((self.generation, scale));
+        }
+        Ok(())
+    }
+
+    /// The picture [`Session::request_picture`] asked for, once it is on the host (None while
+    /// it is on its way). When frames were drawn since the request, the read is of the
+    /// picture shown at the request; the host copy stays marked older than the device's.
+    pub fn poll_picture(&mut self) -> Result<Option<&Picture>> {
+        if self.resident && self.stale {
+            let Some((generation, scale)) = self.requested else {
+                bail!("poll_picture: no picture was requested (call request_picture first)")
+            };
+            if !self
+                .frame
+                .backend_mut()
+                .poll_picture(scale, &mut self.shown.pixels)
+                .context("reading the picture back")?
+            {
+                return Ok(None);
+            }
+            self.requested = None;
+            self.stale = generation != self.generation;
+        }
+        Ok(Some(&self.shown))
+    }
+
     /// Draws `draw` of `s` (None: the budgeted frame anew) into the running picture: on the
     /// device when resident (presented into the texture at 1/`ensembles` after the draw),
     /// else into the host sum.
@@ -239,6 +279,7 @@ impl Session {
             self.shown = Picture::filled(w, h, [0.0; 3]);
         }
         self.stale = true;
+        self.generation += 1;
         Ok(stats)
     }
 
@@ -281,15 +322,35 @@ impl Session {
         s
     }
 
-    /// Writes [`Session::rest_scene`] as a scene file (docs/scene.md, every key written, the
-    /// mesh path absolute since the file may be written anywhere): `pbvr render` of it gives
-    /// the shown picture.
+    /// Writes [`Session::rest_scene`] as a scene file ([`Session::scene_text`]): `pbvr render`
+    /// of it gives the shown picture.
     pub fn save_scene(&self, path: &std::path::Path) -> Result<()> {
+        let text = self.scene_text()?;
+        pbvr_core::io::write_atomic(path, text.as_bytes()).with_context(|| format!("save scene {}", path.display()))
+    }
+
+    /// [`Session::rest_scene`] as a scene file's text (docs/scene.md, every key written): the
+    /// mesh path absolute where there is a file system (the file may be written anywhere),
+    /// else as the volume was named (the browser: the file's name).
+    pub fn scene_text(&self) -> Result<String> {
         let scene = self.rest_scene();
         let mesh = scene.mesh_path()?;
-        let mesh = std::path::absolute(mesh).with_context(|| format!("mesh path {}", mesh.display()))?;
-        let text = pbvr_core::scene::defaults::to_json_text(&scene, &mesh.display().to_string());
-        pbvr_core::io::write_atomic(path, text.as_bytes()).with_context(|| format!("save scene {}", path.display()))
+        let mesh = std::path::absolute(mesh).unwrap_or_else(|_| mesh.to_path_buf());
+        Ok(pbvr_core::scene::defaults::to_json_text(&scene, &mesh.display().to_string()))
+    }
+
+    /// Shows `scene` of the first of `volumes` instead of what was shown (another mesh opened),
+    /// on the same backend and frame budget; on an error the session is unchanged.
+    pub fn reopen(&mut self, volumes: Vec<Volume>, scene: Scene) -> Result<()> {
+        let target = self.controller.target_ms;
+        let placeholder = Session::new(volumes.clone(), scene.clone(), Box::new(CpuBackend::default()), target)?;
+        let old = std::mem::replace(self, placeholder);
+        let (resident, max_ensembles) = (old.resident, old.max_ensembles);
+        let backend = old.frame.into_backend();
+        *self = Session::new(volumes, scene, backend, target)?;
+        self.max_ensembles = max_ensembles;
+        self.set_resident(resident);
+        Ok(())
     }
 
     /// Gives the controller the measured time of the last budgeted frame (the app measures the
@@ -353,6 +414,7 @@ impl Session {
                 }
                 if self.frame.recolor(&mesh, &s, Output::Resident).is_ok() {
                     self.stale = true;
+                    self.generation += 1;
                     return true;
                 }
             } else if self.frame.recolor_into(&mesh, &s, &mut self.sum).is_ok() {

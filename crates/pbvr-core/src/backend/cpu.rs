@@ -25,7 +25,7 @@ use crate::splat::Batch;
 use crate::splat::{Splat, SplatBuffer};
 use std::borrow::Cow;
 use std::sync::Mutex;
-use std::time::Instant;
+use web_time::Instant;
 
 /// Which splat the CPU pipeline uses (both give the same buffer, bit for bit).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]

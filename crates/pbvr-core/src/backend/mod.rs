@@ -209,6 +209,20 @@ pub trait Backend: Send {
     /// `out` (W × H). Refused when there is none of that size.
     fn read_picture(&mut self, scale: f32, out: &mut [[f32; 3]]) -> Result<()>;
 
+    /// Starts reading the running picture of the last [`Output::Resident`] draw, times
+    /// `scale`, without waiting for the device (the browser, where nothing may block on it);
+    /// [`Backend::poll_picture`] gives it. By default nothing: the poll reads it at once.
+    fn request_picture(&mut self, scale: f32) -> Result<()> {
+        let _ = scale;
+        Ok(())
+    }
+
+    /// The picture [`Backend::request_picture`] asked for, into `out` (W × H), once it has
+    /// come back: true then, false while it is on its way. By default a [`Backend::read_picture`].
+    fn poll_picture(&mut self, scale: f32, out: &mut [[f32; 3]]) -> Result<bool> {
+        self.read_picture(scale, out).map(|()| true)
+    }
+
     /// The backend as `Any`, for a front end that uses what only one backend has (a window
     /// showing the GPU's resident picture as a texture).
     fn as_any_mut(&mut self) -> &mut dyn std::any::Any;
@@ -241,6 +255,14 @@ impl<B: Backend + ?Sized> Backend for Box<B> {
 
     fn read_picture(&mut self, scale: f32, out: &mut [[f32; 3]]) -> Result<()> {
         (**self).read_picture(scale, out)
+    }
+
+    fn request_picture(&mut self, scale: f32) -> Result<()> {
+        (**self).request_picture(scale)
+    }
+
+    fn poll_picture(&mut self, scale: f32, out: &mut [[f32; 3]]) -> Result<bool> {
+        (**self).poll_picture(scale, out)
     }
 
     fn as_any_mut(&mut self) -> &mut dyn std::any::Any {

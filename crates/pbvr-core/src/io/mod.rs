@@ -118,7 +118,7 @@ pub fn load(path: &Path) -> Result<Loaded> {
 
 /// Like [`load`], calling `progress` with the fraction done (0..=1) now and then.
 pub fn load_with_progress(path: &Path, progress: &dyn Fn(f64)) -> Result<Loaded> {
-    let t0 = std::time::Instant::now();
+    let t0 = web_time::Instant::now();
     let bytes = FileBytes::open(path)?;
     let mut l = load_bytes(path, bytes.as_slice(), progress)?;
     // Unmapped (or freed) inside the timed span: it is part of the load's cost (~1 ms for a
@@ -187,18 +187,39 @@ pub fn pvtu_pieces(path: &Path) -> Result<Vec<std::path::PathBuf>> {
 
 /// Loads only pieces `which` of a `.pvtu` (merged, validated as [`load`] does).
 pub fn load_pvtu_pieces(path: &Path, which: std::ops::Range<usize>) -> Result<Loaded> {
-    let t0 = std::time::Instant::now();
+    let t0 = web_time::Instant::now();
     let bytes = std::fs::read(path).map_err(|e| Error::Io { path: path.to_path_buf(), source: e })?;
-    let raw = vtu::read_pvtu_pieces(path, &bytes, Some(which), &|_| {})?;
+    let raw = vtu::read_pvtu_pieces(path, &bytes, Some(which), &|_| {}, &read_linked)?;
     let mut l = raw::assemble(raw)?;
     l.report.format = "PVTU pieces".into();
     l.report.load_seconds = t0.elapsed().as_secs_f64();
     Ok(l)
 }
 
+/// Reads a file a `.pvtu` or `.pvd` links to, by its path resolved against the linking
+/// file's folder: the file system's ([`load_bytes`]), or a set of files in memory (the
+/// browser, where dropped files come as bytes: [`load_bytes_with`]).
+pub type LinkedFn<'a> = &'a dyn Fn(&Path) -> Result<Vec<u8>>;
+
 /// Loads from bytes already in memory; `path` names the file and resolves
-/// the pieces of a `.pvtu`/`.pvd`.
+/// the pieces of a `.pvtu`/`.pvd` on the file system.
 pub fn load_bytes(path: &Path, bytes: &[u8], progress: &dyn Fn(f64)) -> Result<Loaded> {
+    load_bytes_with(path, bytes, progress, &read_linked)
+}
+
+/// The files a `.pvd` (its members) or a `.pvtu` (its pieces) links to, resolved against
+/// its folder, in order; none for other files. A page fetching a series by URL fetches these.
+pub fn linked_files(path: &Path, bytes: &[u8]) -> Result<Vec<PathBuf>> {
+    match detect(path, bytes) {
+        Some(Format::Pvd) => Ok(vtu::read_pvd(path, bytes)?.into_iter().map(|(_, p)| p).collect()),
+        Some(Format::Pvtu) => vtu::pvtu_sources(path, bytes),
+        _ => Ok(Vec::new()),
+    }
+}
+
+/// [`load_bytes`] with the pieces of a `.pvtu` and the first member of a `.pvd` read by
+/// `linked`.
+pub fn load_bytes_with(path: &Path, bytes: &[u8], progress: &dyn Fn(f64), linked: LinkedFn<'_>) -> Result<Loaded> {
     let file = path.display().to_string();
     let fmt = detect(path, bytes).ok_or_else(|| {
         Error::parse(
@@ -216,7 +237,7 @@ pub fn load_bytes(path: &Path, bytes: &[u8], progress: &dyn Fn(f64)) -> Result<L
             return Ok(l);
         }
         Format::Vtu => (vtu::read_vtu_bytes(&file, bytes, progress)?, "VTU".to_string(), None),
-        Format::Pvtu => (vtu::read_pvtu(path, bytes, progress)?, "PVTU".to_string(), None),
+        Format::Pvtu => (vtu::read_pvtu(path, bytes, progress, linked)?, "PVTU".to_string(), None),
         Format::Gmsh => {
             let (r, f) = gmsh::read(&file, bytes)?;
             (r, f, None)
@@ -224,11 +245,11 @@ pub fn load_bytes(path: &Path, bytes: &[u8], progress: &dyn Fn(f64)) -> Result<L
         Format::Pvd => {
             let series = vtu::read_pvd(path, bytes)?;
             let first = &series[0].1;
-            let b = read_linked(first)?;
+            let b = linked(first)?;
             if detect(first, &b) == Some(Format::Pvd) {
                 return Err(Error::parse(&file, "DataSet", "a .pvd that lists a .pvd"));
             }
-            let inner = load_bytes(first, &b, progress)?;
+            let inner = load_bytes_with(first, &b, progress, linked)?;
             let mut report = inner.report;
             report.format = format!("PVD series of {} ({})", series.len(), report.format);
             report.series = Some(series);

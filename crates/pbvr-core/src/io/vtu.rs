@@ -680,8 +680,8 @@ pub fn merge(a: &mut RawMesh, b: RawMesh, file: &str) -> Result<()> {
 }
 
 /// Reads a `.pvtu`: each `<Piece Source=...>` relative to the file's folder, merged.
-pub fn read_pvtu(path: &Path, bytes: &[u8], progress: &dyn Fn(f64)) -> Result<RawMesh> {
-    read_pvtu_pieces(path, bytes, None, progress)
+pub fn read_pvtu(path: &Path, bytes: &[u8], progress: &dyn Fn(f64), linked: super::LinkedFn<'_>) -> Result<RawMesh> {
+    read_pvtu_pieces(path, bytes, None, progress, linked)
 }
 
 /// The files of a `.pvtu`'s pieces, in order, resolved against the file's folder.
@@ -710,6 +710,7 @@ pub fn read_pvtu_pieces(
     bytes: &[u8],
     which: Option<std::ops::Range<usize>>,
     progress: &dyn Fn(f64),
+    linked: super::LinkedFn<'_>,
 ) -> Result<RawMesh> {
     let file = path.display().to_string();
     let sources = pvtu_sources(path, bytes)?;
@@ -720,7 +721,7 @@ pub fn read_pvtu_pieces(
     let mut out = RawMesh { file: file.clone(), ..RawMesh::default() };
     let n = chosen.len();
     for (i, pp) in chosen.iter().enumerate() {
-        let b = super::read_linked(pp)?;
+        let b = linked(pp)?;
         let part = read_vtu_bytes(&pp.display().to_string(), &b, &|_| {})?;
         merge(&mut out, part, &file)?;
         progress((i + 1) as f64 / n.max(1) as f64 * 0.6);

@@ -37,8 +37,8 @@ use integrate::{Accum, Table};
 use rayon::prelude::*;
 use start::{EyeStar, Start};
 use std::sync::atomic::{AtomicUsize, Ordering};
-use std::time::Instant;
 use topology::{Topology, BOUNDARY, FACES};
+use web_time::Instant;
 
 /// Side of the pixel tiles traced together.
 const TILE: usize = 8;

@@ -2,7 +2,8 @@
 //! dispatch group (whole cells, then pieces) from its (floor, frac) split of the
 //! expectation, keyed by its hash word and stream; it also records the group's entry count.
 
-use super::{frame_parts, module, Kernel};
+use super::{frame_module, frame_parts, Kernel};
+use crate::device_caps::ParamSpace;
 
 /// The count pass.
 pub struct CountPass {
@@ -12,8 +13,8 @@ pub struct CountPass {
 
 impl CountPass {
     /// Compiles the pass.
-    pub fn new(device: &wgpu::Device) -> CountPass {
-        let m = module(device, "count", &frame_parts(&[include_str!("count.wgsl")]));
+    pub fn new(device: &wgpu::Device, params: ParamSpace) -> CountPass {
+        let m = frame_module(device, params, "count", &frame_parts(&[include_str!("count.wgsl")]));
         CountPass { count: Kernel::new(device, &m, "count_main") }
     }
 }

@@ -20,6 +20,8 @@ pub mod scan;
 pub mod splat;
 pub mod split;
 
+use crate::device_caps::ParamSpace;
+
 /// The pbvr-kernels rules in WGSL, prefixed to every pass.
 pub const KERNELS_WGSL: &str = include_str!("kernels.wgsl");
 /// The frame's shared uniforms and counters layout (frame.wgsl).
@@ -183,6 +185,31 @@ pub(crate) fn module(device: &wgpu::Device, label: &str, parts: &[&str]) -> wgpu
         label: Some(label),
         source: wgpu::ShaderSource::Wgsl(src.into()),
     })
+}
+
+/// `kernels.wgsl` followed by `parts` (which declare the frame's parameters `fp`, `gp`, `bp`
+/// as read-only storage), with the parameters in the address space `params` says.
+pub(crate) fn frame_module(
+    device: &wgpu::Device,
+    params: ParamSpace,
+    label: &str,
+    parts: &[&str],
+) -> wgpu::ShaderModule {
+    match params {
+        ParamSpace::Storage => module(device, label, parts),
+        ParamSpace::Uniform => {
+            let swapped: Vec<String> = parts.iter().map(|p| uniform_params(p)).collect();
+            let refs: Vec<&str> = swapped.iter().map(String::as_str).collect();
+            module(device, label, &refs)
+        }
+    }
+}
+
+/// `src` with its frame, group and band parameters declared as uniforms.
+fn uniform_params(src: &str) -> String {
+    src.replace("var<storage, read> fp: FrameParams;", "var<uniform> fp: FrameParams;")
+        .replace("var<storage, read> gp: GroupParams;", "var<uniform> gp: GroupParams;")
+        .replace("var<storage, read> bp: BandParams;", "var<uniform> bp: BandParams;")
 }
 
 /// A compute pipeline with its layout derived from the shader.

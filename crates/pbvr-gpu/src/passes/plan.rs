@@ -3,7 +3,8 @@
 //! physical: its density bound), and in physical mode whether it is split against the
 //! frustum — the device's `PlanCache::plan`. Also the split pass's indirect dispatch.
 
-use super::{frame_parts, module, Kernel, CLIP_WGSL};
+use super::{frame_module, frame_parts, Kernel, CLIP_WGSL};
+use crate::device_caps::ParamSpace;
 
 /// The plan pass.
 pub struct PlanPass {
@@ -15,8 +16,8 @@ pub struct PlanPass {
 
 impl PlanPass {
     /// Compiles the pass.
-    pub fn new(device: &wgpu::Device) -> PlanPass {
-        let m = module(device, "plan", &frame_parts(&[CLIP_WGSL, include_str!("plan.wgsl")]));
+    pub fn new(device: &wgpu::Device, params: ParamSpace) -> PlanPass {
+        let m = frame_module(device, params, "plan", &frame_parts(&[CLIP_WGSL, include_str!("plan.wgsl")]));
         PlanPass { plan: Kernel::new(device, &m, "plan_main"), split_args: Kernel::new(device, &m, "split_args_main") }
     }
 }

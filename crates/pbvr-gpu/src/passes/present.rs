@@ -2,7 +2,8 @@
 //! RGBA, into a buffer for the read-back (rounded as `Picture::to_rgb8` rounds) or into a
 //! window's rgba8unorm texture.
 
-use super::{module, Kernel};
+use super::{frame_module, Kernel};
+use crate::device_caps::ParamSpace;
 
 /// Texture format of [`PresentPass::texture`]: what egui's `register_native_texture` takes.
 pub const TEXTURE_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
@@ -17,9 +18,10 @@ pub struct PresentPass {
 
 impl PresentPass {
     /// Compiles the pass.
-    pub fn new(device: &wgpu::Device) -> PresentPass {
-        let m = module(device, "present", &[super::FRAME_WGSL, include_str!("present.wgsl")]);
-        let t = module(device, "present texture", &[super::FRAME_WGSL, include_str!("present_texture.wgsl")]);
+    pub fn new(device: &wgpu::Device, params: ParamSpace) -> PresentPass {
+        let m = frame_module(device, params, "present", &[super::FRAME_WGSL, include_str!("present.wgsl")]);
+        let t =
+            frame_module(device, params, "present texture", &[super::FRAME_WGSL, include_str!("present_texture.wgsl")]);
         PresentPass { rgba: Kernel::new(device, &m, "present_main"), texture: Kernel::new(device, &t, "texture_main") }
     }
 }

@@ -2,7 +2,8 @@
 //! points' farthest depth; and the two one-thread steps of the frame's ensemble counter
 //! (`start_main`: the first ensemble, `next_main`: the next).
 
-use super::{frame_parts, module, Kernel};
+use super::{frame_module, frame_parts, Kernel};
+use crate::device_caps::ParamSpace;
 
 /// The projection and the ensemble steps.
 pub struct ProjectPass {
@@ -16,8 +17,8 @@ pub struct ProjectPass {
 
 impl ProjectPass {
     /// Compiles the pass.
-    pub fn new(device: &wgpu::Device) -> ProjectPass {
-        let m = module(device, "project", &frame_parts(&[include_str!("project.wgsl")]));
+    pub fn new(device: &wgpu::Device, params: ParamSpace) -> ProjectPass {
+        let m = frame_module(device, params, "project", &frame_parts(&[include_str!("project.wgsl")]));
         ProjectPass {
             project: Kernel::new(device, &m, "project_main"),
             start: Kernel::new(device, &m, "start_main"),

@@ -4,7 +4,8 @@
 //! ensemble except after the frame's last. `resolve_again_main` re-resolves the kept keys
 //! (a colour-only edit).
 
-use super::{frame_parts, module, Kernel};
+use super::{frame_module, frame_parts, Kernel};
+use crate::device_caps::ParamSpace;
 
 /// The resolve pass.
 pub struct ResolvePass {
@@ -16,8 +17,8 @@ pub struct ResolvePass {
 
 impl ResolvePass {
     /// Compiles the pass.
-    pub fn new(device: &wgpu::Device) -> ResolvePass {
-        let m = module(device, "resolve", &frame_parts(&[include_str!("resolve.wgsl")]));
+    pub fn new(device: &wgpu::Device, params: ParamSpace) -> ResolvePass {
+        let m = frame_module(device, params, "resolve", &frame_parts(&[include_str!("resolve.wgsl")]));
         ResolvePass {
             resolve: Kernel::new(device, &m, "resolve_main"),
             again: Kernel::new(device, &m, "resolve_again_main"),

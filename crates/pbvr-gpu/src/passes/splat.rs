@@ -4,8 +4,8 @@
 //! that return their old value, `SHADER_INT64_ATOMIC_ALL_OPS`) and `splat_key32_layers.wgsl`):
 //! every candidate of a dispatch group, dispatched indirectly from the group's total.
 
-use super::{frame_parts, module, Kernel};
-use crate::device_caps::Tier;
+use super::{frame_module, frame_parts, Kernel};
+use crate::device_caps::{ParamSpace, Tier};
 
 /// Candidates per splat thread (`ITEMS` in splat.wgsl).
 pub const ITEMS: u32 = 4;
@@ -24,7 +24,7 @@ pub struct SplatPass {
 
 impl SplatPass {
     /// Compiles the pass for `tier` (`layers64`: the device has 64-bit atomics with results).
-    pub fn new(device: &wgpu::Device, tier: Tier, layers64: bool) -> SplatPass {
+    pub fn new(device: &wgpu::Device, params: ParamSpace, tier: Tier, layers64: bool) -> SplatPass {
         let parts = |store: &[&'static str]| {
             let mut p = frame_parts(&[include_str!("candidate.wgsl"), include_str!("splat.wgsl")]);
             p.extend_from_slice(store);
@@ -39,10 +39,11 @@ impl SplatPass {
                 (parts(&[include_str!("splat_key32.wgsl")]), Some(parts(&[include_str!("splat_key32_layers.wgsl")])))
             }
         };
-        let m = module(device, "splat", &one);
+        let m = frame_module(device, params, "splat", &one);
         SplatPass {
             one: Kernel::new(device, &m, "splat_main"),
-            layered: layered.map(|p| Kernel::new(device, &module(device, "splat layers", &p), "splat_main")),
+            layered: layered
+                .map(|p| Kernel::new(device, &frame_module(device, params, "splat layers", &p), "splat_main")),
         }
     }
 }

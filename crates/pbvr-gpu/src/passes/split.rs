@@ -2,7 +2,8 @@
 //! cell, each kept piece an entry with its own bound, vertices and hash stream — the
 //! device's `prepare::clip::split`, in f32.
 
-use super::{frame_parts, module, Kernel, CLIP_WGSL};
+use super::{frame_module, frame_parts, Kernel, CLIP_WGSL};
+use crate::device_caps::ParamSpace;
 
 /// Threads per workgroup of the split.
 pub const SPLIT_WG: u32 = 64;
@@ -15,8 +16,8 @@ pub struct SplitPass {
 
 impl SplitPass {
     /// Compiles the pass.
-    pub fn new(device: &wgpu::Device) -> SplitPass {
-        let m = module(device, "split", &frame_parts(&[CLIP_WGSL, include_str!("split.wgsl")]));
+    pub fn new(device: &wgpu::Device, params: ParamSpace) -> SplitPass {
+        let m = frame_module(device, params, "split", &frame_parts(&[CLIP_WGSL, include_str!("split.wgsl")]));
         SplitPass { split: Kernel::new(device, &m, "split_main") }
     }
 }
