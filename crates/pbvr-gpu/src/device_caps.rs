@@ -382,6 +382,7 @@ impl Scope {
             wasm_bindgen_futures::spawn_local(async move {
                 let (v, o) = (v.await, o.await);
                 if let Some(e) = Scope::error_of(o, v, during) {
+                    web_sys::console::error_1(&format!("pbvr-gpu: {e}").into());
                     if let Ok(mut s) = slot.lock() {
                         s.get_or_insert(e);
                     }

@@ -1232,8 +1232,15 @@ impl GpuBackend {
 
     /// Starts reading the running picture of the last draw, times `scale`, without waiting
     /// (the browser, where nothing may block on the device); [`GpuBackend::poll_resident`]
-    /// gives it once the device has copied it. A read already in flight is replaced.
+    /// gives it once the device has copied it. Refused while a read is on its way (its
+    /// staging buffer is being mapped).
     pub fn request_resident(&mut self, scale: f32) -> Result<()> {
+        if self.reading.is_some() {
+            return Err(GpuError::Unsupported {
+                what: "a second picture read-back while one is on its way".into(),
+                advice: "poll the first (poll_resident) until it has come",
+            });
+        }
         let pixels = self.running.map_or(0, |(w, h)| w as usize * h as usize);
         let (staging, bytes) = self.start_read(scale, pixels)?;
         let state = Arc::new(AtomicU8::new(0));

@@ -184,6 +184,8 @@ pub struct ViewerApp {
     /// A screenshot asked for with the button: its path, written once the picture is read
     /// back (without waiting on the device).
     pending_shot: Option<PathBuf>,
+    /// The host copy last uploaded to the window ([`Session::host_generation`]).
+    uploaded: u64,
     /// The render size of files opened here ([`ViewerApp::set_image_size`]).
     image_size: Option<(u32, u32)>,
     /// The window's context, for [`ViewerApp::wake`] (known once embedded).
@@ -428,6 +430,7 @@ impl ViewerApp {
             on_drop: None,
             ctx: None,
             image_size: None,
+            uploaded: 0,
         }
     }
 
@@ -481,6 +484,38 @@ impl ViewerApp {
     /// the GPU's on the window's device (`render_state`).
     pub fn make_resident(&mut self, render_state: Option<&egui_wgpu::RenderState>) {
         self.show_resident(render_state);
+    }
+
+    /// Keeps frames on the GPU backend's device when that is not the window's (the browser's
+    /// WebGPU device beside a WebGL window): each new picture comes to the host without
+    /// waiting ([`Session::request_picture`]) and is uploaded to the window. Returns whether
+    /// the session is resident (the backend is the GPU's).
+    pub fn keep_on_device(&mut self) -> bool {
+        self.native = None;
+        self.session.set_resident(true)
+    }
+
+    /// A resident session shown by read-back ([`ViewerApp::keep_on_device`]): asks for the
+    /// newest picture when the host copy is older and none is on its way, and takes one that
+    /// has come. Returns whether a read is still on its way.
+    fn fetch_shown(&mut self) -> bool {
+        if self.native.is_some() || !self.session.resident() {
+            return false;
+        }
+        if self.session.host_stale() && !self.session.picture_requested() {
+            if let Err(e) = self.session.request_picture() {
+                self.status = format!("{e:#}");
+                return false;
+            }
+        }
+        if self.session.picture_requested() {
+            if let Err(e) = self.session.poll_picture() {
+                self.status = format!("{e:#}");
+                self.error = Some(format!("render failed: {e:#}"));
+                return false;
+            }
+        }
+        self.session.picture_requested()
     }
 
     /// The session shown.
@@ -1242,7 +1277,9 @@ impl eframe::App for ViewerApp {
             Ok(info) => {
                 if info.drew {
                     self.frames += 1;
-                    self.upload(&ctx);
+                    if self.native.is_some() {
+                        self.upload(&ctx);
+                    }
                 }
                 if let Some(st) = &info.stats {
                     self.shown_candidates = st.candidates;
@@ -1268,9 +1305,17 @@ impl eframe::App for ViewerApp {
                 }
             }
         }
-        if self.upload_pending {
+        if self.upload_pending && self.native.is_some() {
             self.upload(&ctx);
-            self.upload_pending = false;
+        }
+        self.upload_pending = false;
+        // Host copies (the CPU's pictures, or the device's read back): uploaded when new.
+        if self.fetch_shown() {
+            ctx.request_repaint();
+        }
+        if self.native.is_none() && self.session.host_generation() != self.uploaded {
+            self.uploaded = self.session.host_generation();
+            self.upload(&ctx);
         }
     }
 }

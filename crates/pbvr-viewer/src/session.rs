@@ -84,6 +84,9 @@ pub struct Session {
     /// waiting ([`Session::request_picture`]) is of the one numbered here, at this scale.
     generation: u64,
     requested: Option<(u64, f32)>,
+    /// Pictures the host copy `shown` has held (a window showing host copies uploads anew
+    /// when this changes).
+    host_generation: u64,
 }
 
 /// The start knobs: at most 1 M particles and level 2, so the first frame is quick.
@@ -135,6 +138,7 @@ impl Session {
             stale: false,
             generation: 0,
             requested: None,
+            host_generation: 0,
         })
     }
 
@@ -213,15 +217,35 @@ impl Session {
             let scale = 1.0 / self.ensembles.max(1) as f32;
             self.frame.backend_mut().read_picture(scale, &mut self.shown.pixels).context("reading the picture back")?;
             self.stale = false;
+            self.host_generation += 1;
         }
         Ok(&self.shown)
+    }
+
+    /// Pictures the host copy ([`Session::picture`]) has held so far: a window that shows host
+    /// copies uploads again when this changes.
+    pub fn host_generation(&self) -> u64 {
+        self.host_generation
+    }
+
+    /// Whether the host copy is older than the device's picture (a resident session that drew
+    /// since the last read).
+    pub fn host_stale(&self) -> bool {
+        self.resident && self.stale
+    }
+
+    /// Whether a read asked for with [`Session::request_picture`] is on its way.
+    pub fn picture_requested(&self) -> bool {
+        self.requested.is_some()
     }
 
     /// Asks for the shown picture without waiting on the device (the browser, where nothing
     /// may block): [`Session::poll_picture`] gives it once it has come back. A host session
     /// has it already.
     pub fn request_picture(&mut self) -> Result<()> {
-        if self.resident && self.stale {
+        // One read at a time: one on its way serves this request too (a newer picture drawn
+        // meanwhile is asked for once it has come).
+        if self.resident && self.stale && self.requested.is_none() {
             let scale = 1.0 / self.ensembles.max(1) as f32;
             self.frame.backend_mut().request_picture(scale).context("reading the picture back")?;
             self.requested = Some((self.generation, scale));
@@ -229,9 +253,10 @@ impl Session {
         Ok(())
     }
 
-    /// The picture [`Session::request_picture`] asked for, once it is on the host (None while
-    /// it is on its way). When frames were drawn since the request, the read is of the
-    /// picture shown at the request; the host copy stays marked older than the device's.
+    /// The shown picture [`Session::request_picture`] asked for, once it is on the host (None
+    /// while it is on its way). When frames were drawn since the request, the read that came
+    /// is kept as the host copy (older than the device's) and the newest is asked for: None
+    /// until it comes.
     pub fn poll_picture(&mut self) -> Result<Option<&Picture>> {
         if self.resident && self.stale {
             let Some((generation, scale)) = self.requested else {
@@ -247,6 +272,13 @@ impl Session {
             }
             self.requested = None;
             self.stale = generation != self.generation;
+            self.host_generation += 1;
+            if self.stale {
+                // Frames were drawn since the request: the host copy is newer than before
+                // (a window may show it), and the newest picture is asked for.
+                self.request_picture()?;
+                return Ok(None);
+            }
         }
         Ok(Some(&self.shown))
     }
@@ -263,6 +295,7 @@ impl Session {
             };
             let inv = 1.0 / ensembles as f32;
             self.shown.clone_from(&self.sum);
+            self.host_generation += 1;
             if ensembles > 1 {
                 for p in &mut self.shown.pixels {
                     *p = p.map(|c| c * inv);
@@ -419,6 +452,7 @@ impl Session {
                 }
             } else if self.frame.recolor_into(&mesh, &s, &mut self.sum).is_ok() {
                 self.shown.clone_from(&self.sum);
+                self.host_generation += 1;
                 return true;
             }
         }

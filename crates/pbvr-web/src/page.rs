@@ -46,6 +46,8 @@ struct Query {
     scene: Option<String>,
     budget_ms: Option<f64>,
     size: Option<(u32, u32)>,
+    /// `present=webgpu`: the window itself on WebGPU, the frame shown from the device.
+    present_webgpu: bool,
 }
 
 fn query() -> Query {
@@ -57,6 +59,7 @@ fn query() -> Query {
         mesh: get("mesh"),
         scene: get("scene"),
         budget_ms: get("budget_ms").and_then(|b| b.parse().ok()).filter(|b: &f64| b.is_finite() && *b > 0.0),
+        present_webgpu: get("present").is_some_and(|p| p == "webgpu"),
         size: get("size")
             .and_then(|s| pbvr_core::scene::overrides::parse_size(&s))
             .filter(|&(w, h)| (16..=8192).contains(&w) && (16..=8192).contains(&h)),
@@ -90,6 +93,38 @@ async fn webgpu_adapter() -> Result<(String, bool), String> {
         .collect::<Vec<_>>()
         .join(" ");
     Ok((if name.is_empty() { "WebGPU adapter".into() } else { name }, fallback.unwrap_or(false)))
+}
+
+/// A WebGPU device of the page's own for the GPU backend (the window draws on WebGL).
+async fn own_device() -> Result<pbvr_gpu::Gpu, String> {
+    let mut desc = wgpu::InstanceDescriptor::new_without_display_handle();
+    desc.backends = wgpu::Backends::BROWSER_WEBGPU;
+    let instance = wgpu::Instance::new(desc);
+    let adapter = instance
+        .request_adapter(&wgpu::RequestAdapterOptions {
+            power_preference: wgpu::PowerPreference::HighPerformance,
+            force_fallback_adapter: false,
+            compatible_surface: None,
+            apply_limit_buckets: false,
+        })
+        .await
+        .map_err(|e| format!("no WebGPU adapter: {e}"))?;
+    let options = pbvr_gpu::GpuOptions::default();
+    let desc = pbvr_gpu::Gpu::device_descriptor(&adapter, options).map_err(|e| e.to_string())?;
+    let (device, queue) =
+        adapter.request_device(&desc).await.map_err(|e| format!("the WebGPU device request failed: {e}"))?;
+    pbvr_gpu::Gpu::from_device(&adapter, device, queue, options).map_err(|e| e.to_string())
+}
+
+/// How the frames are drawn and shown.
+enum Drawing {
+    /// The GPU backend on a device of the page's own; the window on WebGL shows each picture
+    /// read back without waiting.
+    DeviceBesideWindow(pbvr_gpu::Gpu),
+    /// The window on WebGPU and the GPU backend on its device: frames shown from the device.
+    SharedDevice,
+    /// The CPU backend; the window on WebGL.
+    Cpu,
 }
 
 /// The demo volume of a page opened without `?mesh=`: `pbvr gen`'s block with the
@@ -145,8 +180,8 @@ async fn first_volume_unsized(q: &Query) -> Result<First, String> {
     }
 }
 
-/// eframe's options: WebGPU with the device the GPU backend needs, or WebGL for the window
-/// alone (the CPU draws).
+/// eframe's options: WebGPU with the device the GPU backend needs (`webgpu`: the two share
+/// it), or WebGL for the window alone.
 fn options(webgpu: bool) -> eframe::WebOptions {
     let mut setup = egui_wgpu::WgpuSetupCreateNew::without_display_handle();
     setup.instance_descriptor.backends = if webgpu { wgpu::Backends::BROWSER_WEBGPU } else { wgpu::Backends::GL };
@@ -177,10 +212,10 @@ fn read_dropped(handles: Vec<eframe::egui::DroppedFileHandle>) {
     });
 }
 
-/// Starts the viewer in `canvas` (on WebGPU when `webgpu`).
+/// Starts the viewer in `canvas`, drawing as `drawing` says.
 async fn start_on(
     canvas: web_sys::HtmlCanvasElement,
-    webgpu: bool,
+    drawing: Drawing,
     first: First,
     budget: f64,
     notice: Option<String>,
@@ -190,25 +225,35 @@ async fn start_on(
     let runner = eframe::WebRunner::new();
     let save: pbvr_viewer::app::SaveFn =
         Arc::new(|path, bytes| fetch::download(path, bytes).map_err(anyhow::Error::msg));
+    let shared = matches!(drawing, Drawing::SharedDevice);
+    let mut drawing = Some(drawing);
     runner
         .start(
             canvas,
-            options(webgpu),
+            options(shared),
             Box::new(move |cc| {
-                let (backend, notice): (Box<dyn Backend>, Option<String>) = if webgpu {
-                    match pbvr_viewer::app::backend_on(cc, BackendChoice::Gpu) {
+                let cpu_because = |e: String| -> (Box<dyn Backend>, Option<String>) {
+                    let why = format!("WebGPU cannot draw here ({e}): drawing on the CPU, on one thread.");
+                    (Box::new(CpuBackend::default()), Some(why))
+                };
+                let (backend, notice): (Box<dyn Backend>, Option<String>) = match drawing.take() {
+                    Some(Drawing::DeviceBesideWindow(gpu)) => match pbvr_gpu::GpuBackend::on(gpu) {
+                        Ok(b) => (Box::new(b), notice),
+                        Err(e) => cpu_because(e.to_string()),
+                    },
+                    Some(Drawing::SharedDevice) => match pbvr_viewer::app::backend_on(cc, BackendChoice::Gpu) {
                         Ok(b) => (b, notice),
-                        Err(e) => (
-                            Box::new(CpuBackend::default()),
-                            Some(format!("WebGPU cannot draw here ({e:#}): drawing on the CPU, on one thread")),
-                        ),
-                    }
-                } else {
-                    (Box::new(CpuBackend::default()), notice)
+                        Err(e) => cpu_because(format!("{e:#}")),
+                    },
+                    Some(Drawing::Cpu) | None => (Box::new(CpuBackend::default()), notice),
                 };
                 let session = Session::new(vec![volume], scene, backend, budget).map_err(|e| format!("{e:#}"))?;
                 let mut app = ViewerApp::embedded(session, save, notice, cc.egui_ctx.clone());
-                app.make_resident(cc.wgpu_render_state.as_ref());
+                if shared {
+                    app.make_resident(cc.wgpu_render_state.as_ref());
+                } else {
+                    app.keep_on_device();
+                }
                 app.load_more(rest);
                 app.on_drop(Box::new(read_dropped));
                 app.set_image_size(size);
@@ -242,7 +287,6 @@ async fn run() -> Result<(), String> {
         .dyn_into()
         .map_err(|_| "the first canvas is not a canvas")?;
     let adapter = if q.cpu { Err("?backend=cpu".to_string()) } else { webgpu_adapter().await };
-    let webgpu = adapter.is_ok();
     // A software adapter (SwiftShader) or the CPU on one thread: a 200 ms budget; a GPU: 60 Hz.
     let slow = adapter.as_ref().map_or(true, |(_, fallback)| *fallback);
     let budget = q.budget_ms.unwrap_or(if slow { 200.0 } else { 1000.0 / 60.0 });
@@ -254,14 +298,30 @@ async fn run() -> Result<(), String> {
         }
     });
     let first = first_volume(&q).await?;
-    let runner = match start_on(canvas.clone(), webgpu, first, budget, notice, q.size).await {
+    // WebGPU draws; the window shows its pictures through WebGL (a read-back a frame, without
+    // waiting), or with `?present=webgpu` from the device itself. Without a device, the CPU.
+    let (drawing, notice) = match (&adapter, q.present_webgpu) {
+        (Err(_), _) => (Drawing::Cpu, notice),
+        (Ok(_), true) => (Drawing::SharedDevice, notice),
+        (Ok(_), false) => match own_device().await {
+            Ok(gpu) => (Drawing::DeviceBesideWindow(gpu), notice),
+            Err(why) => {
+                INFO.with(|i| i.borrow_mut().adapter = format!("none: {why}"));
+                (Drawing::Cpu, Some(format!("No WebGPU device ({why}): drawing on the CPU, on one thread.")))
+            }
+        },
+    };
+    let retry = !matches!(drawing, Drawing::Cpu);
+    let runner = match start_on(canvas.clone(), drawing, first, budget, notice, q.size).await {
         Ok(r) => r,
-        Err(e) if webgpu => {
-            // The window itself could not start on WebGPU: the CPU draws, WebGL shows it.
+        Err(e) if retry => {
+            // The window could not start: the CPU draws, WebGL shows it.
             let why = fetch::js_error(e);
             INFO.with(|i| i.borrow_mut().adapter = format!("none: WebGPU failed to start ({why})"));
             let notice = Some(format!("WebGPU failed to start ({why}): drawing on the CPU, on one thread."));
-            start_on(canvas, false, first_volume(&q).await?, budget, notice, q.size).await.map_err(fetch::js_error)?
+            start_on(canvas, Drawing::Cpu, first_volume(&q).await?, budget, notice, q.size)
+                .await
+                .map_err(fetch::js_error)?
         }
         Err(e) => return Err(fetch::js_error(e)),
     };

@@ -1,7 +1,8 @@
 // The web page in a real browser (docs/web.md): headless Chromium (Debian's, driven by
 // puppeteer-core) opens the site scripts/web.sh built, served here on 127.0.0.1, and checks
-//  - the CPU backend in the page (?backend=cpu): rfa.vtu at rest (16 ensembles) is the
-//    picture `pbvr render --backend cpu` makes of saveScene() on >= 99 % of pixels within 2/255;
+//  - WebGPU (SwiftShader) and the CPU backend in the page (?backend=cpu): rfa.vtu at rest
+//    (16 ensembles) is the picture `pbvr render --backend cpu` makes of saveScene() on >= 99 %
+//    of pixels within 2/255;
 //  - a left-drag on the canvas moves the camera (the picture changes, and still matches);
 //  - with WebGPU switched off in the browser, the page falls back to the CPU: the same comparison;
 //  - a broken file gives an error in status() and the page, and a good file loads after it;
@@ -113,9 +114,20 @@ async function matchesRender(page, name) {
 
 const rfa = `mesh=data/rfa.vtu&size=${SIZE}`;
 
-// 1. The CPU fallback, asked for: the picture, a drag, a broken file then a good one.
-//    (WebGPU is not checked here yet: headless Chromium's canvas swap chain on SwiftShader
-//    fails once the canvas is resized and the device is lost; docs/web.md.)
+// 1. WebGPU (SwiftShader): the GPU backend draws, the window (WebGL) shows each picture read
+//    back; at rest it is `pbvr render --backend cpu` of the saved scene.
+{
+  const { browser, page } = await open(WEBGPU_ARGS, rfa);
+  const s = await atRest(page, 0, 'webgpu');
+  console.log('  status', JSON.stringify(s));
+  check(s.backend === 'webgpu', `webgpu: status().backend is "webgpu" (adapter ${s.adapter})`);
+  check(s.error === null, `webgpu: no error (${s.error})`);
+  await matchesRender(page, 'webgpu_rfa');
+  await page.screenshot({ path: path.join(outDir, 'page_webgpu.png') });
+  await browser.close();
+}
+
+// 2. The CPU backend, asked for: the picture, a drag, a broken file then a good one, a series.
 {
   const { browser, page } = await open(WEBGPU_ARGS, `${rfa}&backend=cpu`);
   const s = await atRest(page, 0, 'cpu');
@@ -152,7 +164,7 @@ const rfa = `mesh=data/rfa.vtu&size=${SIZE}`;
   await browser.close();
 }
 
-// 2. WebGPU switched off in the browser: the page falls back to the CPU by itself.
+// 3. WebGPU switched off in the browser: the page falls back to the CPU by itself.
 {
   const { browser, page } = await open(['--disable-features=WebGPU'], rfa);
   const s = await atRest(page, 0, 'no webgpu');

@@ -63,10 +63,10 @@ fn z_max(h: Tet4) -> f32 {
 
 // mod.rs: ScreenRect::of(h, z_near).area(), or -1 when a vertex is nearer than z_near.
 fn rect_area(h: Tet4) -> f32 {
-    var x0 = 3.40282347e38;
-    var y0 = 3.40282347e38;
-    var x1 = -3.40282347e38;
-    var y1 = -3.40282347e38;
+    var x0 = bitcast<f32>(0x7f7fffffu);
+    var y0 = bitcast<f32>(0x7f7fffffu);
+    var x1 = -bitcast<f32>(0x7f7fffffu);
+    var y1 = -bitcast<f32>(0x7f7fffffu);
     for (var i = 0u; i < 4u; i++) {
         let v = h.v[i];
         if (!(v.z >= fp.z_near && v.w > 0.0)) {

@@ -110,7 +110,7 @@ fn resolve_pixel(n: u32) {
     let px = n % fp.pix_width;
     let py = n / fp.pix_width;
     let l = fp.level;
-    var zmin = 3.40282347e38;
+    var zmin = bitcast<f32>(0x7f7fffffu);
     var zmax = 0.0;
     if (fp.depth_enhancement == 1u) {
         for (var sy = 0u; sy < l; sy++) {
