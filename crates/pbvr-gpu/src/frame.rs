@@ -1045,6 +1045,14 @@ impl GpuBackend {
         Ok(st)
     }
 
+    /// Resident frames submitted whose counters have not come back yet (the device is still
+    /// drawing them): a host that must not wait (the browser) draws the next one when this
+    /// is low, so that the queue never runs ahead of the device.
+    pub fn frames_in_flight(&mut self) -> usize {
+        let _ = self.gpu.device.poll(wgpu::PollType::Poll);
+        self.inflight.iter().filter(|f| f.state.load(Ordering::SeqCst) == 0).count()
+    }
+
     /// Takes the counters of resident frames that have come back (without waiting, unless
     /// too many are in flight), and reports their overflows.
     fn harvest(&mut self, st: &mut DrawStats) -> Result<()> {

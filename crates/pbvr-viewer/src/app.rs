@@ -184,6 +184,14 @@ pub struct ViewerApp {
     /// A screenshot asked for with the button: its path, written once the picture is read
     /// back (without waiting on the device).
     pending_shot: Option<PathBuf>,
+    /// A change made while the device was busy (`gated` frames), for the next frame that draws.
+    held_change: bool,
+    /// A host's orbit: degrees a frame, frames left ([`ViewerApp::start_orbit`]).
+    orbit: Option<(f64, u64)>,
+    /// Whether the orbit has moved a frame (the first measured time is the frame before it).
+    orbit_started: bool,
+    /// Measured ms of the orbit's frames.
+    orbit_log: Vec<f64>,
     /// The host copy last uploaded to the window ([`Session::host_generation`]).
     uploaded: u64,
     /// The render size of files opened here ([`ViewerApp::set_image_size`]).
@@ -431,6 +439,10 @@ impl ViewerApp {
             ctx: None,
             image_size: None,
             uploaded: 0,
+            held_change: false,
+            orbit: None,
+            orbit_started: false,
+            orbit_log: Vec::new(),
         }
     }
 
@@ -475,6 +487,42 @@ impl ViewerApp {
         self.image_size = size;
     }
 
+    /// Orbits the camera `degrees` (azimuth) a frame for `frames` frames, recording each
+    /// frame's measured time ([`ViewerApp::orbit_log`]): a host's scripted orbit (the web
+    /// page's `pbvr.orbit`), as `pbvr view --orbit` is the desktop's.
+    pub fn start_orbit(&mut self, degrees: f64, frames: u64) {
+        self.orbit = (frames > 0 && degrees.is_finite()).then_some((degrees, frames));
+        self.orbit_log.clear();
+        self.wake();
+    }
+
+    /// The measured milliseconds of the frames of the last [`ViewerApp::start_orbit`] so far,
+    /// and whether it is still going.
+    pub fn orbit_log(&self) -> (&[f64], bool) {
+        (&self.orbit_log, self.orbit.is_some())
+    }
+
+    /// One frame of a host's orbit: logs the last frame's time, moves the camera. Returns
+    /// whether the camera moves this frame.
+    fn orbit_frame(&mut self, measured_ms: Option<f64>) -> bool {
+        let Some((deg, left)) = self.orbit else { return false };
+        if let (Some(ms), true) = (measured_ms, self.orbit_started) {
+            self.orbit_log.push(ms);
+        }
+        if left == 0 {
+            self.orbit = None;
+            self.orbit_started = false;
+            return false;
+        }
+        self.orbit = Some((deg, left - 1));
+        self.orbit_started = true;
+        self.session.scene.camera = camera_ops::azimuth(&self.session.scene.camera, deg);
+        if let Some(c) = &self.ctx {
+            c.request_repaint();
+        }
+        true
+    }
+
     /// Whether files given to [`ViewerApp::open_files`] wait for the next frame.
     pub fn opening(&self) -> bool {
         !self.opened.is_empty()
@@ -516,6 +564,18 @@ impl ViewerApp {
             }
         }
         self.session.picture_requested()
+    }
+
+    /// Host copies (the CPU's pictures, or the device's read back): fetched, and uploaded to
+    /// the window when new.
+    fn show_host_copy(&mut self, ctx: &egui::Context) {
+        if self.fetch_shown() {
+            ctx.request_repaint();
+        }
+        if self.native.is_none() && self.session.host_generation() != self.uploaded {
+            self.uploaded = self.session.host_generation();
+            self.upload(ctx);
+        }
     }
 
     /// The session shown.
@@ -1216,10 +1276,19 @@ impl eframe::App for ViewerApp {
 
     fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
         let ctx = ui.ctx().clone();
+        // Frames on a device beside the window (the browser's WebGPU, shown by read-back): the
+        // next is drawn once the device has finished the last, so that the measured time is
+        // the device's and the queue never runs ahead; meanwhile the window only repaints.
+        let gated = self.native.is_none() && self.session.device_busy();
         let now = Instant::now();
-        let measured = self.last_start.map(|t| (now - t).as_secs_f64() * 1e3 - self.excluded_ms);
-        self.excluded_ms = 0.0;
-        self.last_start = Some(now);
+        let measured = if gated {
+            None
+        } else {
+            let m = self.last_start.map(|t| (now - t).as_secs_f64() * 1e3 - self.excluded_ms);
+            self.excluded_ms = 0.0;
+            self.last_start = Some(now);
+            m
+        };
         if let Some(ms) = measured {
             if self.last_info.as_ref().is_some_and(|i| i.drew) {
                 self.last_ms = ms;
@@ -1254,8 +1323,11 @@ impl eframe::App for ViewerApp {
             }
             ctx.request_repaint();
         }
-        let script_moving = self.script_frame(&ctx, measured);
-        let mut moving = script_moving.unwrap_or(false);
+        let mut moving = false;
+        if !gated {
+            moving = self.script_frame(&ctx, measured).unwrap_or(false);
+            moving |= self.orbit_frame(measured);
+        }
         let mut changed = false;
         // The panels draw no fill of their own: the window's clear colour is their background
         // (`clear_color`), so each pixel is shaded once less (software rasterisers such as
@@ -1273,6 +1345,14 @@ impl eframe::App for ViewerApp {
         });
         moving |= changed;
 
+        if gated {
+            // What changed waits for the next frame that draws.
+            self.held_change |= moving;
+            self.show_host_copy(&ctx);
+            ctx.request_repaint();
+            return;
+        }
+        moving |= std::mem::take(&mut self.held_change);
         match self.session.step(moving) {
             Ok(info) => {
                 if info.drew {
@@ -1309,14 +1389,7 @@ impl eframe::App for ViewerApp {
             self.upload(&ctx);
         }
         self.upload_pending = false;
-        // Host copies (the CPU's pictures, or the device's read back): uploaded when new.
-        if self.fetch_shown() {
-            ctx.request_repaint();
-        }
-        if self.native.is_none() && self.session.host_generation() != self.uploaded {
-            self.uploaded = self.session.host_generation();
-            self.upload(&ctx);
-        }
+        self.show_host_copy(&ctx);
     }
 }
 

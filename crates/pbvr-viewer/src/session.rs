@@ -83,10 +83,20 @@ pub struct Session {
     /// Resident pictures made so far (draws and recolours): a read asked for without
     /// waiting ([`Session::request_picture`]) is of the one numbered here, at this scale.
     generation: u64,
-    requested: Option<(u64, f32)>,
+    requested: Option<Requested>,
+    /// The size of the last resident picture drawn (what a read of the device's gives).
+    drawn_size: (u32, u32),
     /// Pictures the host copy `shown` has held (a window showing host copies uploads anew
     /// when this changes).
     host_generation: u64,
+}
+
+/// A picture read asked for without waiting: of which resident picture, at what scale and size.
+#[derive(Clone, Copy, Debug)]
+struct Requested {
+    generation: u64,
+    scale: f32,
+    size: (u32, u32),
 }
 
 /// The start knobs: at most 1 M particles and level 2, so the first frame is quick.
@@ -138,6 +148,7 @@ impl Session {
             stale: false,
             generation: 0,
             requested: None,
+            drawn_size: (0, 0),
             host_generation: 0,
         })
     }
@@ -222,6 +233,19 @@ impl Session {
         Ok(&self.shown)
     }
 
+    /// Whether the device is still drawing an earlier resident frame (the GPU backend's
+    /// `frames_in_flight`): a window on another device (the browser's) draws the next frame
+    /// only when it is not, so the measured time is the device's and the queue never runs ahead.
+    pub fn device_busy(&mut self) -> bool {
+        self.resident
+            && self
+                .frame
+                .backend_mut()
+                .as_any_mut()
+                .downcast_mut::<GpuBackend>()
+                .is_some_and(|g| g.frames_in_flight() > 0)
+    }
+
     /// Pictures the host copy ([`Session::picture`]) has held so far: a window that shows host
     /// copies uploads again when this changes.
     pub fn host_generation(&self) -> u64 {
@@ -248,30 +272,33 @@ impl Session {
         if self.resident && self.stale && self.requested.is_none() {
             let scale = 1.0 / self.ensembles.max(1) as f32;
             self.frame.backend_mut().request_picture(scale).context("reading the picture back")?;
-            self.requested = Some((self.generation, scale));
+            self.requested = Some(Requested { generation: self.generation, scale, size: self.drawn_size });
         }
         Ok(())
     }
 
     /// The shown picture [`Session::request_picture`] asked for, once it is on the host (None
     /// while it is on its way). When frames were drawn since the request, the read that came
-    /// is kept as the host copy (older than the device's) and the newest is asked for: None
-    /// until it comes.
+    /// is kept as the host copy (older than the device's; of its own size, should the size
+    /// have changed) and the newest is asked for: None until it comes.
     pub fn poll_picture(&mut self) -> Result<Option<&Picture>> {
         if self.resident && self.stale {
-            let Some((generation, scale)) = self.requested else {
+            let Some(req) = self.requested else {
                 bail!("poll_picture: no picture was requested (call request_picture first)")
             };
-            if !self
-                .frame
-                .backend_mut()
-                .poll_picture(scale, &mut self.shown.pixels)
-                .context("reading the picture back")?
-            {
-                return Ok(None);
+            let mut read = Picture::filled(req.size.0, req.size.1, [0.0; 3]);
+            match self.frame.backend_mut().poll_picture(req.scale, &mut read.pixels) {
+                Ok(false) => return Ok(None),
+                Ok(true) => {}
+                Err(e) => {
+                    // The read is over: a later request starts anew.
+                    self.requested = None;
+                    return Err(anyhow::Error::from(e).context("reading the picture back"));
+                }
             }
+            self.shown = read;
             self.requested = None;
-            self.stale = generation != self.generation;
+            self.stale = req.generation != self.generation;
             self.host_generation += 1;
             if self.stale {
                 // Frames were drawn since the request: the host copy is newer than before
@@ -308,6 +335,7 @@ impl Session {
             gpu.set_texture_scale(1.0 / ensembles as f32);
         }
         let stats = self.frame.draw(mesh, s, Control::default(), draw, Output::Resident)?;
+        self.drawn_size = (w, h);
         if self.shown.width != w || self.shown.height != h {
             self.shown = Picture::filled(w, h, [0.0; 3]);
         }

@@ -3,14 +3,18 @@
 //!
 //! - `status()`: `{frames, backend: "webgpu"|"cpu", adapter, last_frame_ms,
 //!   ensembles_at_rest, error}` — `error` is null or the message of the last failed load or
-//!   render (a successful load clears it);
+//!   render (a successful load clears it) — and `load_ms` (the first mesh's fetch and read)
+//!   and `budget_ms` (the frame budget);
 //! - `picture()`: a promise of the shown picture as PNG bytes (`Uint8Array`) at the render
 //!   size of `saveScene()`'s `image`, read back from the device without blocking;
 //! - `saveScene()`: the scene JSON (a string) that `pbvr render` renders to that picture;
 //!   its `mesh` is the loaded file's name;
 //! - `loadUrl(url)`: a promise that loads the mesh at `url` (relative to the page; a `.pvd`
 //!   or `.pvtu` with what it links to), rejected with the error when it fails;
-//! - `loadFiles(files)`: the same for `File`s (a file input's `FileList`, or an array).
+//! - `loadFiles(files)`: the same for `File`s (a file input's `FileList`, or an array);
+//! - `orbit(degrees, frames)`: a promise of the measured milliseconds of each of `frames`
+//!   frames while the camera orbits `degrees` a frame (as `pbvr view --orbit`): for
+//!   benchmarks of the frame budget (`tests/measure.mjs`).
 
 use crate::fetch;
 use crate::page::{info, with_app};
@@ -44,6 +48,8 @@ fn status() -> Result<JsValue, JsValue> {
         "last_frame_ms": st.last_frame_ms,
         "ensembles_at_rest": st.ensembles_at_rest,
         "error": st.error,
+        "load_ms": info().load_ms,
+        "budget_ms": with_app(|a| a.session().controller.target_ms)?,
     });
     js_sys::JSON::parse(&v.to_string())
 }
@@ -113,6 +119,24 @@ async fn load_files(list: JsValue) -> Result<JsValue, JsValue> {
     opened().await
 }
 
+async fn orbit(degrees: f64, frames: f64) -> Result<JsValue, JsValue> {
+    let frames = if frames.is_finite() && frames >= 0.0 { frames.min(1e6) as u64 } else { 0 };
+    with_app(|a| a.start_orbit(degrees, frames))?;
+    let t0 = now();
+    loop {
+        sleep(20).await;
+        if let Ok((log, false)) = with_app(|a| {
+            let (l, going) = a.orbit_log();
+            (l.to_vec(), going)
+        }) {
+            return Ok(js_sys::Float64Array::from(log.as_slice()).into());
+        }
+        if now() - t0 > WAIT_MS * 10.0 {
+            return Err("orbit(): the viewer did not finish the orbit".into());
+        }
+    }
+}
+
 fn set(obj: &js_sys::Object, name: &str, f: JsValue) {
     let _ = js_sys::Reflect::set(obj, &name.into(), &f);
 }
@@ -146,6 +170,14 @@ pub fn install() {
         "loadFiles",
         Closure::<dyn Fn(JsValue) -> js_sys::Promise>::new(|list| {
             wasm_bindgen_futures::future_to_promise(load_files(list))
+        })
+        .into_js_value(),
+    );
+    set(
+        &obj,
+        "orbit",
+        Closure::<dyn Fn(f64, f64) -> js_sys::Promise>::new(|d, n| {
+            wasm_bindgen_futures::future_to_promise(orbit(d, n))
         })
         .into_js_value(),
     );

@@ -20,6 +20,8 @@ use wasm_bindgen::JsCast;
 pub(crate) struct PageInfo {
     /// The WebGPU adapter's description, or why there is none.
     pub adapter: String,
+    /// Milliseconds the first mesh took to fetch and read.
+    pub load_ms: f64,
 }
 
 thread_local! {
@@ -297,7 +299,10 @@ async fn run() -> Result<(), String> {
             Err(why) => format!("none: {why}"),
         }
     });
+    let t0 = web_sys::window().and_then(|w| w.performance()).map_or(0.0, |p| p.now());
     let first = first_volume(&q).await?;
+    let t1 = web_sys::window().and_then(|w| w.performance()).map_or(0.0, |p| p.now());
+    INFO.with(|i| i.borrow_mut().load_ms = t1 - t0);
     // WebGPU draws; the window shows its pictures through WebGL (a read-back a frame, without
     // waiting), or with `?present=webgpu` from the device itself. Without a device, the CPU.
     let (drawing, notice) = match (&adapter, q.present_webgpu) {
