@@ -22,10 +22,11 @@ fi
 WB_VERSION="$(awk '/^name = "wasm-bindgen"$/ {getline; gsub(/version = |"/, ""); print; exit}' Cargo.lock)"
 if ! command -v wasm-bindgen >/dev/null 2>&1 || [ "$(wasm-bindgen --version | awk '{print $2}')" != "$WB_VERSION" ]; then
     echo "== installing wasm-bindgen-cli $WB_VERSION"
-    # Its own lockfile first; that lockfile pins webpki-roots 1.0.11, since yanked, so fall
-    # back to a fresh resolution of the same CLI version.
-    cargo install --locked wasm-bindgen-cli --version "$WB_VERSION" \
-        || cargo install wasm-bindgen-cli --version "$WB_VERSION"
+    # Without TLS (only its test runner downloads): no rustls/aws-lc C build. Its own lockfile
+    # first; that lockfile pins webpki-roots 1.0.11, since yanked, so fall back to a fresh
+    # resolution of the same CLI version.
+    cargo install --locked --no-default-features wasm-bindgen-cli --version "$WB_VERSION" \
+        || cargo install --no-default-features wasm-bindgen-cli --version "$WB_VERSION"
 fi
 
 TARGET="${CARGO_TARGET_DIR:-target}"
