@@ -12,6 +12,9 @@
 //! - `loadUrl(url)`: a promise that loads the mesh at `url` (relative to the page; a `.pvd`
 //!   or `.pvtu` with what it links to), rejected with the error when it fails;
 //! - `loadFiles(files)`: the same for `File`s (a file input's `FileList`, or an array);
+//! - `setColorMap(name)`: applies a colour-map preset (a colour-only edit); false when unknown;
+//! - `showVolume(i)`: shows loaded volume `i` (a series step); false when it cannot;
+//! - `volumes()`: the number of volumes loaded;
 //! - `orbit(degrees, frames)`: a promise of the measured milliseconds of each of `frames`
 //!   frames while the camera orbits `degrees` a frame (as `pbvr view --orbit`): for
 //!   benchmarks of the frame budget (`tests/measure.mjs`).
@@ -170,6 +173,31 @@ pub fn install() {
         "loadFiles",
         Closure::<dyn Fn(JsValue) -> js_sys::Promise>::new(|list| {
             wasm_bindgen_futures::future_to_promise(load_files(list))
+        })
+        .into_js_value(),
+    );
+    set(
+        &obj,
+        "setColorMap",
+        Closure::<dyn Fn(String) -> Result<JsValue, JsValue>>::new(|name: String| {
+            Ok(JsValue::from_bool(with_app(|a| a.apply_preset(&name))?))
+        })
+        .into_js_value(),
+    );
+    set(
+        &obj,
+        "showVolume",
+        Closure::<dyn Fn(f64) -> Result<JsValue, JsValue>>::new(|i: f64| {
+            let ok = i.is_finite() && i >= 0.0 && with_app(|a| a.show_volume_at(i as usize))?;
+            Ok(JsValue::from_bool(ok))
+        })
+        .into_js_value(),
+    );
+    set(
+        &obj,
+        "volumes",
+        Closure::<dyn Fn() -> Result<JsValue, JsValue>>::new(|| {
+            Ok(JsValue::from_f64(with_app(|a| a.session().volumes().len())? as f64))
         })
         .into_js_value(),
     );

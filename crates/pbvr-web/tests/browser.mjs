@@ -150,6 +150,16 @@ const rfa = `mesh=data/rfa.vtu&size=${SIZE}`;
     `a drag moves the camera (${JSON.stringify(camera0.position)} -> ${JSON.stringify(camera1.position)})`);
   // The picture after the drag is the new scene's (a moved camera changes the picture).
   await matchesRender(page, 'cpu_rfa_dragged');
+  // A colour-map preset changes the colours only: the same particles (the new scene renders to
+  // the new picture), another picture.
+  const before = path.join(outDir, 'cpu_rfa_before_cmap.png');
+  await picture(page, before);
+  const sc0 = await status(page);
+  check(await page.evaluate(() => window.pbvr.setColorMap('Inferno')), 'setColorMap knows Inferno');
+  await atRest(page, sc0.frames, 'after the colour map');
+  const { shot: recoloured } = await matchesRender(page, 'cpu_rfa_inferno');
+  const dc = compare(before, recoloured);
+  check(dc.within_2 < 0.9, `the colour map changed the picture (${(100 * dc.within_2).toFixed(1)} % unchanged)`);
   // A broken file: an error in the page, then a good file loads.
   const broken = await page.evaluate(async () => { try { await window.pbvr.loadUrl('test/broken.vtu'); return null; } catch (e) { return String(e); } });
   const sb = await status(page);
@@ -161,6 +171,26 @@ const rfa = `mesh=data/rfa.vtu&size=${SIZE}`;
   const series = await page.evaluate(async () => { try { await window.pbvr.loadUrl('data/fixtures/cube_series.pvd'); return null; } catch (e) { return String(e); } });
   const ss = await atRest(page, sg.frames, 'series');
   check(series === null && ss.error === null, `a .pvd series loads with its members (${series})`);
+  // Its steps load one a frame; switching to the last draws that step.
+  const t0 = Date.now();
+  while ((await page.evaluate(() => window.pbvr.volumes())) < 3 && Date.now() - t0 < 60000) await new Promise((r) => setTimeout(r, 100));
+  check((await page.evaluate(() => window.pbvr.volumes())) === 3, 'the series has its 3 steps');
+  const sv = await status(page);
+  check(await page.evaluate(() => window.pbvr.showVolume(2)), 'showVolume(2) switches the step');
+  await atRest(page, sv.frames, 'series step 2');
+  const stepScene = JSON.parse(await page.evaluate(() => window.pbvr.saveScene()));
+  check(stepScene.mesh.endsWith('cube_series_002.vtu'), `the saved scene names the step shown (${stepScene.mesh})`);
+  await matchesRender(page, 'series_step2');
+  // Every encoding and format the desktop reads (LZMA has no shared fixture; the core's tests
+  // read it, and the page builds the same decoder).
+  for (const f of ['cube_tet_ascii.vtu', 'cube_tet_binary_header64.vtu', 'cube_tet_appended_raw.vtu',
+    'cube_tet_appended_base64.vtu', 'cube_tet_zlib.vtu', 'cube_tet_float32_appended_zlib_header64_int32.vtu',
+    'cube_tet_legacy42_binary.vtk', 'cube_tet_legacy51_ascii.vtk', 'cube_tet_msh22_ascii.msh', 'ball_tet10.vtu',
+    'mixed_cells.vtu']) {
+    const r = await page.evaluate(async (u) => { try { await window.pbvr.loadUrl(u); return null; } catch (e) { return String(e); } },
+      `data/fixtures/${f}`);
+    check(r === null, `loads ${f}${r ? ': ' + r : ''}`);
+  }
   await browser.close();
 }
 
