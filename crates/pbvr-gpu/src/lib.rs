@@ -32,7 +32,7 @@ pub mod timing;
 pub use auto::AutoBackend;
 pub use device_caps::{DeviceCaps, Gpu, GpuOptions, ParamSpace, Tier};
 pub use error::{GpuError, Result};
-pub use frame::{GpuBackend, GpuStats};
+pub use frame::{GpuBackend, GpuStats, Waker};
 /// The wgpu this crate is built on (a caller sharing the device, like the viewer, names its types).
 pub use wgpu;
 

@@ -1,4 +1,4 @@
-// What every pass of a resident frame shares (frame.rs): the frame's uniform
+// What every pass of a resident frame shares (frame/mod.rs): the frame's uniform
 // (`FrameParams`, written once per frame), a dispatch group's and a band's
 // uniforms, and the counters buffer — the device's state of the frame (depth
 // range, current ensemble, per-group sizes) and the statistics read back at

@@ -1,5 +1,5 @@
 // Per view: every point's homogeneous subpixel coordinates (X*w, Y*w, z, w) from its
-// position relative to the mesh's centre, by the frame's f32 matrix (frame.rs builds it
+// position relative to the mesh's centre, by the frame's f32 matrix (frame/mod.rs builds it
 // from the view's f64 matrix and the centre), and the farthest depth of the points (the
 // key32 depth range), as the CPU sampler projects each vertex once.
 
