@@ -194,6 +194,9 @@ pub struct ViewerApp {
     ctx: Option<egui::Context>,
     /// Who reads dropped files, when not this window ([`ViewerApp::on_drop`]).
     on_drop: Option<Box<dyn FnMut(Vec<egui::DroppedFileHandle>)>>,
+    /// The device wakes the window when a read-back has come ([`ViewerApp::keep_on_device`]):
+    /// while it draws, the window sleeps instead of repainting each display frame.
+    device_wakes: bool,
 }
 
 /// Which backend draws the frames.
@@ -415,6 +418,7 @@ impl ViewerApp {
             opened: Vec::new(),
             pending_shot: None,
             on_drop: None,
+            device_wakes: false,
             ctx: None,
             image_size: None,
             uploaded: 0,
@@ -1092,7 +1096,9 @@ impl eframe::App for ViewerApp {
             // What changed waits for the next frame that draws.
             self.held_change |= moving;
             self.show_host_copy(&ctx);
-            ctx.request_repaint();
+            if !self.device_wakes {
+                ctx.request_repaint();
+            }
             return;
         }
         moving |= std::mem::take(&mut self.held_change);
@@ -1109,7 +1115,10 @@ impl eframe::App for ViewerApp {
                 }
                 self.upload_pending = false;
                 self.script_after(&info);
-                let busy = info.drew || moving;
+                // A frame drawn beside the window wakes it when its picture is back
+                // (`keep_on_device`): one repaint a frame, which shows it and draws the next.
+                let woken = self.device_wakes && info.drew;
+                let busy = (info.drew || moving) && !woken;
                 self.last_info = Some(info);
                 if busy
                     || self.scripted.is_some()

@@ -27,7 +27,7 @@ pub const GAIN: f64 = 0.6;
 pub const FORGET: f64 = 0.9;
 
 /// What the controller sets for a frame.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
 pub struct Knobs {
     /// p_max (paper mode), `None` in physical mode.
     pub particles: Option<u64>,

@@ -163,6 +163,19 @@ impl Session {
         self.resident
     }
 
+    /// Sets what the GPU backend tells when a read-back started without waiting has come
+    /// back (`pbvr_gpu::GpuBackend::set_waker`): a window beside the device sleeps until
+    /// then. Returns false (and keeps nothing) when the backend is not the GPU's.
+    pub fn set_waker(&mut self, waker: Option<pbvr_gpu::Waker>) -> bool {
+        match self.frame.backend_mut().as_any_mut().downcast_mut::<GpuBackend>() {
+            Some(g) => {
+                g.set_waker(waker);
+                true
+            }
+            None => false,
+        }
+    }
+
     /// Whether frames stay on the device.
     pub fn resident(&self) -> bool {
         self.resident

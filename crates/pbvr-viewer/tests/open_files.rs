@@ -2,11 +2,13 @@
 //! and scenes as from disk: a mesh, a `.pvd` series with its members found by name among
 //! the files, further meshes as volumes; a broken file or a missing member is an error that
 //! names it. And the picture asked for without waiting (`request_picture`/`poll_picture`,
-//! what the page's `picture()` runs) is the one read back at once.
+//! what the page's `picture()` runs) is the one read back at once, and wakes a host that set a waker once.
 
 use pbvr_core::backend::CpuBackend;
 use pbvr_viewer::session::Session;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Arc;
 
 const FIXTURES: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/datasets/fixtures");
 
@@ -82,18 +84,26 @@ fn a_picture_asked_for_without_waiting_is_the_one_read_at_once() {
     assert_eq!(polled.pixels, s.picture().pixels);
     let rest = s.rest_scene();
     assert_eq!((polled.width, polled.height), (rest.camera.width, rest.camera.height));
+    // No waker on the CPU: nothing is read back there.
+    assert!(!s.set_waker(Some(Arc::new(|| {}))));
     // The GPU backend, resident: the poll comes back within a few tries, equal to the
-    // blocking read of the same frame drawn by a second session.
-    let gpu_session = || {
+    // blocking read of the same frame drawn by a second session; the waker is told once,
+    // by the picture (the frames' counters, read back before it, do not wake).
+    let wakes = Arc::new(AtomicUsize::new(0));
+    let gpu_session = |waker: Option<pbvr_gpu::Waker>| {
         let gpu = pbvr_gpu::GpuBackend::new(pbvr_gpu::GpuOptions::default())
             .unwrap_or_else(|e| panic!("GPU tests need a working adapter (CI: lavapipe, WGPU_BACKEND=vulkan): {e}"));
         let mut g = Session::new(vec![v.clone()], scene.clone(), Box::new(gpu), 100.0).unwrap();
+        assert!(g.set_waker(waker));
         assert!(g.set_resident(true));
         g.step(true).unwrap();
         g.step(false).unwrap();
         g
     };
-    let mut g = gpu_session();
+    let w = Arc::clone(&wakes);
+    let mut g = gpu_session(Some(Arc::new(move || {
+        w.fetch_add(1, Ordering::SeqCst);
+    })));
     g.request_picture().unwrap();
     let mut got = None;
     for _ in 0..10_000 {
@@ -104,7 +114,8 @@ fn a_picture_asked_for_without_waiting_is_the_one_read_at_once() {
         std::thread::sleep(std::time::Duration::from_millis(2));
     }
     let got = got.expect("the picture came back");
-    let mut other = gpu_session();
+    assert_eq!(wakes.load(Ordering::SeqCst), 1, "one wake for one picture");
+    let mut other = gpu_session(None);
     let read = other.read_picture().unwrap().clone();
     assert_eq!(got.pixels, read.pixels);
     assert!(got.pixels.iter().any(|p| p.iter().any(|c| *c > 0.02)), "the picture is empty");

@@ -4,7 +4,9 @@
 //! - `status()`: `{frames, backend: "webgpu"|"cpu", adapter, last_frame_ms,
 //!   ensembles_at_rest, error}` — `error` is null or the message of the last failed load or
 //!   render (a successful load clears it) — and `load_ms` (the first mesh's fetch and read)
-//!   and `budget_ms` (the frame budget);
+//!   and `budget_ms` (the frame budget), `knobs` (`{particles, level, scale}`: the frame
+//!   controller's p_max — null in physical mode —, subpixel level l and render scale) and
+//!   `candidates` (the last frame's particle candidates);
 //! - `picture()`: a promise of the shown picture as PNG bytes (`Uint8Array`) at the render
 //!   size of `saveScene()`'s `image`, read back from the device without blocking;
 //! - `saveScene()`: the scene JSON (a string) that `pbvr render` renders to that picture;
@@ -53,6 +55,8 @@ fn status() -> Result<JsValue, JsValue> {
         "error": st.error,
         "load_ms": info().load_ms,
         "budget_ms": with_app(|a| a.session().controller.target_ms)?,
+        "knobs": {"particles": st.knobs.particles, "level": st.knobs.level, "scale": st.knobs.scale},
+        "candidates": st.candidates,
     });
     js_sys::JSON::parse(&v.to_string())
 }

@@ -37,6 +37,8 @@ const first = await status();
 const firstFrameS = (Date.now() - t0) / 1000;
 // The orbit: the page's own (pbvr.orbit, as `pbvr view --orbit`), 1.5 degrees a frame.
 const ms = await page.evaluate(async (n) => Array.from(await window.pbvr.orbit(1.5, n)), FRAMES);
+// Where the frame controller settled over the orbit (knobs, candidates).
+const settled = await status();
 const tr = Date.now();
 await page.waitForFunction(() => window.pbvr.status().ensembles_at_rest >= 16, { timeout: 900000, polling: 100 });
 const restS = (Date.now() - tr) / 1000;
@@ -47,6 +49,7 @@ const budget = end.budget_ms;
 const within = half.filter((m) => Math.abs(m - budget) <= 0.25 * budget).length / half.length;
 console.log(JSON.stringify({ mesh, backend: end.backend, adapter: end.adapter, load_ms: first.load_ms,
   first_frame_s: firstFrameS, budget_ms: budget, orbit_frames: ms.length, median_ms_second_half: median,
-  within_25_percent: within, rest_to_16_ensembles_s: restS, error: end.error }));
+  within_25_percent: within, knobs_after_orbit: settled.knobs, candidates_after_orbit: settled.candidates,
+  rest_to_16_ensembles_s: restS, error: end.error }));
 await browser.close();
 server.close();

@@ -162,7 +162,7 @@ pub struct GpuBackend {
     late: Counted,
     exact: bool,
     target: Option<Target>,
-    /// Told when a read-back started without waiting has come back ([`GpuBackend::set_waker`]).
+    /// Told when a picture read without waiting has come back ([`GpuBackend::set_waker`]).
     waker: Option<Waker>,
     texture_scale: f32,
     /// What the last draw did.
@@ -650,12 +650,9 @@ impl GpuBackend {
         scope.pop(&self.gpu, "drawing the frame")?;
         let state = Arc::new(AtomicU8::new(0));
         {
-            let (state, waker) = (state.clone(), self.waker.clone());
+            let state = state.clone();
             staging.slice(0..total.next_multiple_of(4)).map_async(wgpu::MapMode::Read, move |res| {
                 state.store(if res.is_ok() { 1 } else { 2 }, Ordering::SeqCst);
-                if let Some(w) = waker {
-                    w();
-                }
             });
         }
         self.inflight.push_back(Inflight { buffer: staging, state, words, base: GpuBackend::frame_base(r) });

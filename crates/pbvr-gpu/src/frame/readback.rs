@@ -4,7 +4,7 @@
 
 use super::*;
 
-/// What a host that must not wait is told when a read-back has come back
+/// What a host that must not wait is told when a picture read has come back
 /// ([`GpuBackend::set_waker`]); called on whichever thread completes the mapping.
 pub type Waker = Arc<dyn Fn() + Send + Sync>;
 
@@ -52,10 +52,13 @@ impl GpuBackend {
         FrameBase { cells_total: r.cache.cells_total(), skipped }
     }
 
-    /// Sets what is told when a read-back started without waiting (a resident frame's
-    /// counters, a picture asked for by [`GpuBackend::request_resident`]) has come back: a
-    /// host that must not wait (the browser) sleeps until then instead of polling every
-    /// display frame, which on a software device takes the CPU from the device's own work.
+    /// Sets what is told when a picture asked for without waiting
+    /// ([`GpuBackend::request_resident`]) has come back: a host that must not wait (the
+    /// browser) sleeps until then instead of repainting its window each display frame (on a
+    /// software device each repaint costs a composite that takes the device's CPU). Only the
+    /// picture wakes: its copy follows the frame in the queue, so when it is back the
+    /// frame's counters are too, and the host draws the next frame and shows this one in
+    /// one repaint.
     pub fn set_waker(&mut self, waker: Option<Waker>) {
         self.waker = waker;
     }

@@ -12,6 +12,7 @@ use pbvr_core::scene::presets;
 use pbvr_core::TransferFunction;
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
+use std::time::Duration;
 
 /// Saves a named file: the desktop writes it (atomically), the browser downloads it.
 pub type SaveFn = Arc<dyn Fn(&Path, &[u8]) -> Result<()> + Send + Sync>;
@@ -36,6 +37,10 @@ pub struct Status {
     pub ensembles_at_rest: u32,
     /// The last failed load or render, None after a successful load.
     pub error: Option<String>,
+    /// The frame controller's knobs for the next frame.
+    pub knobs: crate::controller::Knobs,
+    /// Particle candidates of the last frame that drew.
+    pub candidates: u64,
 }
 
 impl ViewerApp {
@@ -110,7 +115,8 @@ impl ViewerApp {
         self.orbit = Some((deg, left - 1));
         self.orbit_started = true;
         self.session.scene.camera = camera_ops::azimuth(&self.session.scene.camera, deg);
-        if let Some(c) = &self.ctx {
+        // A device beside the window wakes it when the frame is back.
+        if let (Some(c), false) = (&self.ctx, self.device_wakes) {
             c.request_repaint();
         }
         true
@@ -161,6 +167,16 @@ impl ViewerApp {
     /// the session is resident (the backend is the GPU's).
     pub fn keep_on_device(&mut self) -> bool {
         self.native = None;
+        // The window sleeps while the device draws and is woken when the frame's picture is
+        // back: one repaint a frame (on a software device, each repaint's composite took
+        // the CPU the device needed).
+        // egui repaints twice for each `request_repaint()` ("to let things settle"), once for a
+        // request after a delay: the least delay gives the one repaint a frame needs.
+        let waker = self
+            .ctx
+            .clone()
+            .map(|c| Arc::new(move || c.request_repaint_after(Duration::from_nanos(1))) as pbvr_gpu::Waker);
+        self.device_wakes = waker.is_some() && self.session.set_waker(waker);
         self.session.set_resident(true)
     }
 
@@ -190,7 +206,7 @@ impl ViewerApp {
     /// Host copies (the CPU's pictures, or the device's read back): fetched, and uploaded to
     /// the window when new.
     pub(super) fn show_host_copy(&mut self, ctx: &egui::Context) {
-        if self.fetch_shown() {
+        if self.fetch_shown() && !self.device_wakes {
             ctx.request_repaint();
         }
         if self.native.is_none() && self.session.host_generation() != self.uploaded {
@@ -215,6 +231,8 @@ impl ViewerApp {
             last_frame_ms: self.last_ms,
             ensembles_at_rest: if at_rest { self.session.ensembles() } else { 0 },
             error: self.error.clone(),
+            knobs: self.session.knobs(),
+            candidates: self.shown_candidates,
         }
     }
 
