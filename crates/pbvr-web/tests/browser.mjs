@@ -28,6 +28,9 @@ const SIZE = '360x240';
 const testFiles = {
   'broken.vtu': Buffer.from('<VTKFile type="UnstructuredGrid"><UnstructuredGrid><Piece NumberOfPoints="4"'),
 };
+// The repository's LZMA-compressed meshes (made by VTK through PyVista; run from the
+// repository root, as scripts/test.sh does), served at /lzma/.
+const lzmaDir = path.resolve('crates/pbvr-core/tests/data/pyvista');
 const types = { '.html': 'text/html', '.js': 'text/javascript', '.wasm': 'application/wasm', '.json': 'application/json' };
 const server = http.createServer((req, res) => {
   const url = decodeURIComponent(new URL(req.url, 'http://x').pathname);
@@ -37,6 +40,8 @@ const server = http.createServer((req, res) => {
     if (testFiles[name]) { res.writeHead(200); res.end(testFiles[name]); return; }
   } else if (url.startsWith('/data/')) {
     file = path.join(datasets, url.slice(6));
+  } else if (url.startsWith('/lzma/')) {
+    file = path.join(lzmaDir, url.slice(6));
   } else {
     file = path.join(site, url === '/' ? 'index.html' : url.slice(1));
   }
@@ -101,7 +106,7 @@ async function matchesRender(page, name) {
   const sceneText = await page.evaluate(() => window.pbvr.saveScene());
   const scene = JSON.parse(sceneText);
   const mesh = scene.mesh;
-  scene.mesh = path.resolve(datasets, mesh.replace(/^data\//, ''));
+  scene.mesh = mesh.startsWith('lzma/') ? path.join(lzmaDir, mesh.slice(5)) : path.resolve(datasets, mesh.replace(/^data\//, ''));
   const sceneFile = path.join(outDir, `${name}.json`);
   fs.writeFileSync(sceneFile, JSON.stringify(scene, null, 1));
   const ref = path.join(outDir, `${name}_render.png`);
@@ -181,8 +186,20 @@ const rfa = `mesh=data/rfa.vtu&size=${SIZE}`;
   const stepScene = JSON.parse(await page.evaluate(() => window.pbvr.saveScene()));
   check(stepScene.mesh.endsWith('cube_series_002.vtu'), `the saved scene names the step shown (${stepScene.mesh})`);
   await matchesRender(page, 'series_step2');
-  // Every encoding and format the desktop reads (LZMA has no shared fixture; the core's tests
-  // read it, and the page builds the same decoder).
+  // LZMA (liblzma built for wasm32): VTK's compressor, 32- and 64-bit headers, inline and
+  // appended; each at rest is `pbvr render` of its scene.
+  check(fs.existsSync(lzmaDir), `the LZMA meshes are at ${lzmaDir} (run from the repository root)`);
+  for (const f of ['delaunay_vtk_lzma_h32_inline.vtu', 'delaunay_vtk_lzma_h64_appended.vtu']) {
+    const s0 = await status(page);
+    const r = await page.evaluate(async (u) => { try { await window.pbvr.loadUrl(u); return null; } catch (e) { return String(e); } },
+      `lzma/${f}`);
+    check(r === null, `loads ${f}${r ? ': ' + r : ''}`);
+    if (r === null) {
+      await atRest(page, s0.frames, f);
+      await matchesRender(page, f.replace('.vtu', ''));
+    }
+  }
+  // Every other encoding and format the desktop reads.
   for (const f of ['cube_tet_ascii.vtu', 'cube_tet_binary_header64.vtu', 'cube_tet_appended_raw.vtu',
     'cube_tet_appended_base64.vtu', 'cube_tet_zlib.vtu', 'cube_tet_float32_appended_zlib_header64_int32.vtu',
     'cube_tet_legacy42_binary.vtk', 'cube_tet_legacy51_ascii.vtk', 'cube_tet_msh22_ascii.msh', 'ball_tet10.vtu',
