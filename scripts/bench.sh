@@ -105,29 +105,33 @@ for key, name, settings, paper in rows:
 w("\nThe paper's \"hundreds of frames a second on a real GPU\" is for the GPU backend to prove: "
   "`pbvr bench --backend gpu` (below, \"GPU backend\", lavapipe here; `scripts/gpu_check.sh` on a real GPU).\n")
 
-w("### Roofline: what fraction of the attainable rate the pipeline reaches\n")
-w("Splat-only: the frame's own accepted on-screen particles (precomputed once outside the timing, at most 2^20 of "
-  "them, reused with shifted indices so memory stays bounded) splatted into the same buffer, as many as the frame "
-  "has candidates. Generate-only: the frame's candidates generated (hash, fold, interpolate, project, reject) "
-  "into a checksum, without splatting. Fraction = pipeline candidates/s (whole frame) ÷ splat-only particles/s; "
-  "the second fraction uses the generate+splat stage alone.\n")
-w("| run | candidates/frame | pipeline M cand./s (frame) | splat-only M/s | generate-only M/s | fraction (frame) | fraction (generate+splat) |")
-w("| --- | ---: | ---: | ---: | ---: | ---: | ---: |")
+w("### Roofline: the frame's unavoidable memory work, measured alone\n")
+w("`roofline.parts_ms`: for each ensemble of the frame, the subpixel buffer cleared as the pipeline clears it "
+  "(streaming stores), the frame's drawn particles splatted with the pipeline's kernel on all threads (its own "
+  "accepted on-screen particles, precomputed outside the timing, at most 2^20 of them reused with shifted "
+  "indices so memory stays bounded), and the buffer resolved into a picture; each part timed alone, medians of 3 "
+  "rounds. `roofline.fraction` = their sum ÷ the frame's median: the share of the frame that is memory work no "
+  "pipeline can avoid, at most 1 by construction (but for noise). The last column is the splat alone ÷ the "
+  "generate+splat stage. Generate-only: the frame's candidates generated (hash, fold, interpolate, project, "
+  "reject) into a checksum, without splatting.\n")
+w("| run | frame ms | drawn/frame | clear ms | splat ms | resolve ms | fraction | splat ÷ generate+splat | splat alone M/s | generate-only M cand./s |")
+w("| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
 for key in ["rfa_paper", "fighter_paper", "rfa_physical", "fighter_physical"]:
-    v = J(key); r = v["roofline"]
-    w(f"| {key} | {v['particles_per_frame']['candidates']:.0f} | {M(v['candidates_per_s'])} | {M(r['splat_only_per_s'])} | "
-      f"{M(r['generate_only_per_s'])} | {r['fraction']:.2f} | {r['fraction_generate_splat']:.2f} |")
+    v = J(key); r = v["roofline"]; pm = r["parts_ms"]
+    w(f"| {key} | {v['frame_ms']['median']:.1f} | {v['particles_per_frame']['drawn']:.0f} | {pm['clear']:.1f} | {pm['splat']:.1f} | "
+      f"{pm['resolve']:.1f} | {r['fraction']:.2f} | {r['fraction_generate_splat']:.2f} | {M(r['splat_only_per_s'])} | {M(r['generate_only_per_s'])} |")
 
 w("\n### Splat kernels: 12 M random particles into 6000 × 4000 subpixels (1200×800, l = 5, 192 MB)\n")
 w("Same particles (uniform random subpixels and depths, a 4 M set reused with shifted indices), same run. "
   "Naive: one thread, plain `Vec<u64>` (4 KiB pages), `if key < buf[i] { buf[i] = key }`. Atomic: the pipeline's "
   "batched `fetch_min`, all threads, buffer on transparent huge pages. Binned: each 64 K batch counting-sorted into "
   "32 KiB tiles, then each tile applied under a tile lock with plain loads/stores. `identical`: binned buffer == naive buffer.\n")
-w("| from run | naive 1 thread M/s | atomic M/s | binned M/s | binned ÷ naive | identical |")
-w("| --- | ---: | ---: | ---: | ---: | --- |")
+w("| from run | naive 1 thread M/s | atomic M/s | binned M/s | binned ÷ naive | the pipeline's (`pipeline_per_s`) ÷ naive | identical |")
+w("| --- | ---: | ---: | ---: | ---: | ---: | --- |")
 for key in ["rfa_paper", "rfa_physical"]:
     k = J(key)["splat_kernels"]
-    w(f"| {key} | {M(k['naive_1thread_per_s'])} | {M(k['atomic_per_s'])} | {M(k['binned_per_s'])} | {k['binned_vs_naive']:.2f} | {k['identical']} |")
+    w(f"| {key} | {M(k['naive_1thread_per_s'])} | {M(k['atomic_per_s'])} | {M(k['binned_per_s'])} | {k['binned_vs_naive']:.2f} | "
+      f"{k['pipeline']}: {k['pipeline_vs_naive']:.2f} | {k['identical']} |")
 w("\nPipeline with each splat (same scene, same script run):\n")
 w("| run | splat | generate+splat ms | frame ms |")
 w("| --- | --- | --- | --- |")
@@ -185,8 +189,8 @@ w("### Targets (this run)\n")
 w("| target | measured | |")
 w("| --- | --- | --- |")
 w(f"| splat ≥ 150 M particles/s into 1200×800 at l = 5 | best kernel {best_name}: {M(best)} M/s on 12 M random particles | {yn(best >= 150e6)} |")
-w(f"| splat ≥ 2× a naive one-thread scatter of the same particles | naive {M(k['naive_1thread_per_s'])} M/s: atomic {k['atomic_per_s'] / k['naive_1thread_per_s']:.2f}×, binned {k['binned_vs_naive']:.2f}× | {yn(best >= 2 * k['naive_1thread_per_s'])} |")
-w(f"| full pipeline ≥ 50 % of the splat roofline at 12 M particles, l = 5, 1200×800 (rfa) | {fr12['fraction']:.2f} of the frame ({fr12['fraction_generate_splat']:.2f} for generate+splat alone) | {yn(fr12['fraction'] >= 0.5)} |")
+w(f"| the pipeline's splat ≥ 2× a naive one-thread scatter of the same particles | naive {M(k['naive_1thread_per_s'])} M/s: pipeline ({k['pipeline']}) {k['pipeline_vs_naive']:.2f}×; atomic {k['atomic_per_s'] / k['naive_1thread_per_s']:.2f}×, binned {k['binned_vs_naive']:.2f}× | {yn(k['pipeline_vs_naive'] >= 2)} |")
+w(f"| `roofline.fraction` on rfa (paper, p_max 12 M, l = 5, 1200×800) between 0.5 and 1 | {fr12['fraction']:.2f}: memory work alone {fr12['memory_ms']:.1f} ms of a {J('rfa_paper')['frame_ms']['median']:.1f} ms frame | {yn(0.5 <= fr12['fraction'] <= 1)} |")
 w(f"| frame time at fixed particles ≤ 1.3× from 55 k to 5 M cells | {f1 / f0:.2f}× | {yn(f1 / f0 <= 1.3)} |")
 w(f"| no allocation in the per-frame hot path after the first frame | generate+splat and resolve: 0 allocations in every run checked | {yn(hot)} |")
 w(f"| `pbvr gen --cells 5000000` within ±20 % | {c5} tetrahedra ({(c5 / 5e6 - 1) * 100:+.1f} %) | {yn(abs(c5 / 5e6 - 1) <= 0.2)} |")

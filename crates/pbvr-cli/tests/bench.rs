@@ -37,10 +37,26 @@ fn bench_json_has_every_key() {
     for k in ["candidates_per_s", "drawn_per_s", "peak_rss_bytes"] {
         assert!(v[k].as_f64().unwrap() > 0.0, "{k}");
     }
-    for k in ["splat_only_per_s", "generate_only_per_s", "fraction"] {
+    for k in ["splat_only_per_s", "generate_only_per_s", "fraction", "memory_ms"] {
         assert!(v["roofline"][k].as_f64().unwrap() > 0.0, "roofline.{k}");
     }
+    // The roofline's parts add up to its memory work, and that over the frame is the fraction.
+    let parts = &v["roofline"]["parts_ms"];
+    let sum: f64 =
+        ["clear", "splat", "resolve"].iter().map(|k| parts[*k].as_f64().expect("roofline.parts_ms part")).sum();
+    let memory = v["roofline"]["memory_ms"].as_f64().unwrap();
+    assert!((sum - memory).abs() <= 1e-9 * memory.max(1.0), "parts {sum} ms, memory work {memory} ms");
+    let fraction = v["roofline"]["fraction"].as_f64().unwrap();
+    let frame = v["frame_ms"]["median"].as_f64().unwrap();
+    assert!((fraction - memory / frame).abs() <= 1e-9 * fraction, "fraction {fraction} = {memory} / {frame}");
+    // The frame's drawn particles are what the roofline splats (the particle count, not a time).
+    let drawn = v["particles_per_frame"]["drawn"].as_f64().unwrap();
+    let splatted = v["roofline"]["splat_only_particles"].as_f64().unwrap();
+    let ensembles = v["settings"]["ensembles"].as_f64().unwrap();
+    assert!((splatted - drawn).abs() <= ensembles + 0.5, "roofline splats {splatted}, the frame drew {drawn}");
     assert_eq!(v["splat_kernels"]["identical"], true);
+    assert_eq!(v["splat_kernels"]["pipeline"], "atomic", "the pipeline's default kernel");
+    assert_eq!(v["splat_kernels"]["pipeline_per_s"], v["splat_kernels"]["atomic_per_s"]);
     let set = &v["settings"];
     for k in ["cells", "particles", "subpixel_level", "image", "threads", "backend", "adapter"] {
         assert!(set.get(k).is_some(), "settings.{k}");

@@ -1,9 +1,10 @@
 //! Benchmark measurement (behind `pbvr bench` and the criterion benches; the
 //! frames themselves go through [`crate::Frame`], which times its stages): the
-//! camera turned about its view-up axis between frames, the splat roofline
-//! (precomputed particles splatted, generation without splatting) and the
-//! splat kernels on random particles (naive one-thread scatter, atomic,
-//! binned). Figures only: nothing here changes an image.
+//! camera turned about its view-up axis between frames, the roofline (the
+//! frame's unavoidable memory work alone: clear, splat of its drawn particles,
+//! resolve; and generation without splatting) and the splat kernels on random
+//! particles (naive one-thread scatter, atomic, binned, the pipeline's).
+//! Figures only: nothing here changes an image.
 
 use crate::error::Result;
 use crate::prepare::Prepared;
@@ -64,14 +65,36 @@ impl Sink for Checksum {
     }
 }
 
-/// The splat roofline of one frame.
+/// The parts of a frame's unavoidable memory work, measured alone (milliseconds per frame,
+/// every ensemble): what [`roofline`] adds up.
+#[derive(Clone, Copy, Debug, Default, serde::Serialize)]
+pub struct RooflineParts {
+    /// Emptying the subpixel buffer before each ensemble (the pipeline's streaming clear).
+    pub clear: f64,
+    /// Splatting the frame's drawn particles with the pipeline's kernel and threads.
+    pub splat: f64,
+    /// Resolving each ensemble's buffer into the picture (subpixel averages, ζ).
+    pub resolve: f64,
+}
+
+impl RooflineParts {
+    /// The parts' sum: the frame's memory work alone.
+    pub fn total(&self) -> f64 {
+        self.clear + self.splat + self.resolve
+    }
+}
+
+/// The roofline of one frame: its unavoidable memory work measured alone, and the rates of its
+/// splat and generation alone.
 #[derive(Clone, Copy, Debug, serde::Serialize)]
 pub struct Roofline {
-    /// Particles splatted per second from a precomputed array (the frame's own particles).
+    /// Median per part over [`ROOFLINE_ROUNDS`] rounds.
+    pub parts_ms: RooflineParts,
+    /// Particles splatted per second in the splat part (the frame's own drawn particles).
     pub splat_only_per_s: f64,
     /// Candidates generated per second without splatting (hash, fold, interpolate, project, reject).
     pub generate_only_per_s: f64,
-    /// Particles splatted in the splat-only pass.
+    /// Particles splatted per frame in the splat part (the frame's drawn particles).
     pub splat_only_particles: u64,
     /// Distinct precomputed particles (reused with shifted indices).
     pub precomputed: u64,
@@ -79,11 +102,22 @@ pub struct Roofline {
     pub checksum: u64,
 }
 
-/// Measures the roofline of `r`'s ensemble 0: splatting `count` precomputed particles of its own
-/// into `buffer` with `kind`, and generating its candidates without splatting.
-/// Refused for a frame without a host plan (a backend that plans views on its device).
-pub fn roofline(r: &Prepared, buffer: &SplatBuffer, kind: SplatKind, count: u64) -> crate::Result<Roofline> {
+/// Rounds of the roofline's memory work (medians per part).
+pub const ROOFLINE_ROUNDS: usize = 3;
+
+/// Measures the roofline of `r` (one layer): per round, for each of `ensembles` ensembles, the
+/// buffer cleared as the pipeline clears it, `drawn / ensembles` precomputed particles of `r`'s
+/// ensemble 0 splatted with `kind` on rayon's threads, and the buffer resolved into a picture;
+/// and the candidates of ensemble 0 generated without splatting. Each part is timed alone, so
+/// their sum is a part of the frame's work and its ratio to the frame is at most 1 but for noise.
+/// Refused for a frame without a host plan (a backend that plans views on its device) and for
+/// layered frames (3D superimposing's buffer is not this one).
+pub fn roofline(r: &Prepared, kind: SplatKind, drawn: u64, ensembles: u32) -> crate::Result<Roofline> {
+    if r.layers > 1 {
+        return Err(crate::Error::Refused("the roofline measures one layer; this frame has several".into()));
+    }
     let plan = r.host_plan()?;
+    let mut buffer = SplatBuffer::new(r.view.width, r.view.height)?;
     let offsets = plan.offsets(r.seed, 0);
     let sampler = Sampler {
         mesh: r.mesh,
@@ -103,9 +137,39 @@ pub fn roofline(r: &Prepared, buffer: &SplatBuffer, kind: SplatKind, count: u64)
         out.extend_from_slice(&rec.scratch[..rec.scratch.len().min(room)]);
     });
     let kept = kept.into_inner().unwrap_or_else(|e| e.into_inner());
-    let t = Instant::now();
-    let splatted = if kept.is_empty() { 0 } else { splat_repeated(&kept, count, buffer, kind) };
-    let splat_s = t.elapsed().as_secs_f64();
+    let ensembles = ensembles.max(1);
+    let per_ensemble = drawn / ensembles as u64;
+    let mut picture = vec![[0.0f32; 3]; r.width as usize * r.height as usize];
+    let weight = 1.0 / ensembles as f32;
+    let (mut clear, mut splat_t, mut resolve) = (Vec::new(), Vec::new(), Vec::new());
+    let mut splatted = 0;
+    for _ in 0..ROOFLINE_ROUNDS {
+        let (mut c, mut s, mut v) = (0.0, 0.0, 0.0);
+        picture.fill([0.0; 3]);
+        for _ in 0..ensembles {
+            let t = Instant::now();
+            buffer.clear_streaming();
+            c += t.elapsed().as_secs_f64();
+            let t = Instant::now();
+            splatted = if kept.is_empty() { 0 } else { splat_repeated(&kept, per_ensemble, &buffer, kind) };
+            s += t.elapsed().as_secs_f64();
+            let t = Instant::now();
+            crate::resolve::resolve_into(
+                &buffer,
+                r.view.level,
+                r.colors,
+                r.background,
+                r.depth_enhancement,
+                weight,
+                &mut picture,
+            );
+            v += t.elapsed().as_secs_f64();
+        }
+        clear.push(c * 1e3);
+        splat_t.push(s * 1e3);
+        resolve.push(v * 1e3);
+    }
+    let parts = RooflineParts { clear: summary(&clear)[0], splat: summary(&splat_t)[0], resolve: summary(&resolve)[0] };
     let sum = AtomicU64::new(0);
     let t = Instant::now();
     let st = sampler.sample_into(plan, &offsets, 0, &|| Checksum(0), &|c: Checksum| {
@@ -113,9 +177,10 @@ pub fn roofline(r: &Prepared, buffer: &SplatBuffer, kind: SplatKind, count: u64)
     });
     let gen_s = t.elapsed().as_secs_f64();
     Ok(Roofline {
-        splat_only_per_s: splatted as f64 / splat_s.max(1e-9),
+        parts_ms: parts,
+        splat_only_per_s: (splatted * ensembles as u64) as f64 / (parts.splat * 1e-3).max(1e-9),
         generate_only_per_s: st.candidates as f64 / gen_s.max(1e-9),
-        splat_only_particles: splatted,
+        splat_only_particles: splatted * ensembles as u64,
         precomputed: kept.len() as u64,
         checksum: sum.load(Ordering::Relaxed),
     })
@@ -195,6 +260,12 @@ pub struct SplatKernels {
     pub binned_per_s: f64,
     /// Binned over naive.
     pub binned_vs_naive: f64,
+    /// The kernel the frame uses (the pipeline's `--splat`).
+    pub pipeline: SplatKind,
+    /// The pipeline's kernel on the same particles (its rate above, atomic or binned).
+    pub pipeline_per_s: f64,
+    /// The pipeline's kernel over the naive one-thread loop.
+    pub pipeline_vs_naive: f64,
     /// Whether the binned buffer equals the naive one bit for bit.
     pub identical: bool,
 }
@@ -205,8 +276,8 @@ pub const KERNEL_ROUNDS: usize = 3;
 /// Times the naive, atomic and binned splats of `count` random particles (a set of at most
 /// [`ROOFLINE_CHUNK`] · 4 reused with shifts) into a `width` × `height` subpixel buffer:
 /// [`KERNEL_ROUNDS`] interleaved rounds each (so a load change on the machine hits all three),
-/// median rates.
-pub fn splat_kernels(width: u32, height: u32, count: u64) -> Result<SplatKernels> {
+/// median rates; `pipeline` names the frame's kernel among them.
+pub fn splat_kernels(width: u32, height: u32, count: u64, pipeline: SplatKind) -> Result<SplatKernels> {
     let buffer = SplatBuffer::new(width, height)?;
     let n = width as u64 * height as u64;
     let set = random_splats((count as usize).min(4 * ROOFLINE_CHUNK), width, height, 1);
@@ -247,6 +318,10 @@ pub fn splat_kernels(width: u32, height: u32, count: u64) -> Result<SplatKernels
     }
     let (naive_s, atomic_s, binned_s) = (summary(&t_naive)[0], summary(&t_atomic)[0], summary(&t_binned)[0]);
     let rate = |s: f64| count as f64 / s.max(1e-9);
+    let pipeline_s = match pipeline {
+        SplatKind::Atomic => atomic_s,
+        SplatKind::Binned => binned_s,
+    };
     Ok(SplatKernels {
         particles: count,
         buffer: [width, height],
@@ -254,6 +329,9 @@ pub fn splat_kernels(width: u32, height: u32, count: u64) -> Result<SplatKernels
         atomic_per_s: rate(atomic_s),
         binned_per_s: rate(binned_s),
         binned_vs_naive: naive_s / binned_s.max(1e-12),
+        pipeline,
+        pipeline_per_s: rate(pipeline_s),
+        pipeline_vs_naive: naive_s / pipeline_s.max(1e-12),
         identical,
     })
 }

@@ -1,7 +1,7 @@
 //! `pbvr bench SCENE.json`: renders N frames (after W warm-up frames), turning
 //! the camera a few degrees about its view-up axis between frames, and reports
 //! per-stage median/min/max times, particle rates, peak memory, allocations per
-//! stage (counted by the binary's allocator), the splat roofline and the splat
+//! stage (counted by the binary's allocator), the roofline (the frame's memory work alone) and the splat
 //! kernels on random particles; one JSON object with `--json`.
 
 use anyhow::{bail, Result};
@@ -121,25 +121,29 @@ fn measure(a: &Args, scene: &Scene, mesh: &pbvr_core::Mesh, kind: SplatKind, loa
         "resolve": allocs(|r| r.allocations.resolve),
     });
 
-    // Roofline and kernels: the first timed frame's camera, outside the frame timing.
-    let (roof, kernels) = if a.no_roofline || caps.name != "cpu" {
+    // Roofline and kernels: the first timed frame's camera, outside the frame timing. The
+    // roofline is the frame's unavoidable memory work (clear, splat of its drawn particles,
+    // resolve), each part timed alone, over the frame: at most 1 but for noise. One layer
+    // only (3D superimposing's buffer is another).
+    let (roof, kernels) = if a.no_roofline || caps.name != "cpu" || scene.pbvr.layers > 1 {
         (Value::Null, Value::Null)
     } else {
         frame_scene.camera = bench::rotate(&scene.camera, a.degrees * a.warmup as f64)?;
+        let ensembles = scene.pbvr.ensembles;
         let (roof, (w, h)) = frame.inspect(mesh, &frame_scene, |r| -> Result<_> {
-            let buffer = SplatBuffer::new(r.view.width, r.view.height)?;
-            Ok((bench::roofline(r, &buffer, kind, candidates.round().max(1.0) as u64)?, (r.view.width, r.view.height)))
+            Ok((bench::roofline(r, kind, drawn.round() as u64, ensembles)?, (r.view.width, r.view.height)))
         })??;
         drop(frame);
-        let k = bench::splat_kernels(w, h, 12_000_000)?;
-        let fraction = candidates_per_s / roof.splat_only_per_s.max(1e-9);
-        let fraction_gen = per_s(candidates, gen_med) / roof.splat_only_per_s.max(1e-9);
+        let k = bench::splat_kernels(w, h, 12_000_000, kind)?;
+        let parts = roof.parts_ms;
         (
             json!({
+                "fraction": parts.total() / frame_med.max(1e-9),
+                "parts_ms": parts,
+                "memory_ms": parts.total(),
+                "fraction_generate_splat": parts.splat / gen_med.max(1e-9),
                 "splat_only_per_s": roof.splat_only_per_s,
                 "generate_only_per_s": roof.generate_only_per_s,
-                "fraction": fraction,
-                "fraction_generate_splat": fraction_gen,
                 "splat_only_particles": roof.splat_only_particles,
                 "precomputed_particles": roof.precomputed,
                 "checksum": roof.checksum,
@@ -256,16 +260,25 @@ fn print_summary(v: &Value) {
     );
     let r = &v["roofline"];
     if !r.is_null() {
+        let p = &r["parts_ms"];
         println!(
-            "roofline: splat-only {:.1} M/s, generate-only {:.1} M/s; pipeline fraction {:.3} (generate+splat stage: {:.3})",
-            f(&r["splat_only_per_s"]) / 1e6,
-            f(&r["generate_only_per_s"]) / 1e6,
+            "roofline: memory work alone {:.2} ms (clear {:.2}, splat {:.2}, resolve {:.2}) = {:.3} of the frame; the splat {:.3} of generate+splat",
+            f(&r["memory_ms"]),
+            f(&p["clear"]),
+            f(&p["splat"]),
+            f(&p["resolve"]),
             f(&r["fraction"]),
             f(&r["fraction_generate_splat"])
         );
+        println!(
+            "  splat alone {:.1} M/s ({:.0} drawn particles), generate alone {:.1} M candidates/s",
+            f(&r["splat_only_per_s"]) / 1e6,
+            f(&r["splat_only_particles"]),
+            f(&r["generate_only_per_s"]) / 1e6
+        );
         let k = &v["splat_kernels"];
         println!(
-            "splat kernels, {:.0} random particles into {}x{} subpixels: naive 1 thread {:.1} M/s, atomic {:.1} M/s, binned {:.1} M/s ({:.2}x naive, identical: {})",
+            "splat kernels, {:.0} random particles into {}x{} subpixels: naive 1 thread {:.1} M/s, atomic {:.1} M/s, binned {:.1} M/s ({:.2}x naive, identical: {}); the pipeline's ({}) {:.2}x naive",
             f(&k["particles"]),
             k["buffer"][0],
             k["buffer"][1],
@@ -273,7 +286,9 @@ fn print_summary(v: &Value) {
             f(&k["atomic_per_s"]) / 1e6,
             f(&k["binned_per_s"]) / 1e6,
             f(&k["binned_vs_naive"]),
-            k["identical"]
+            k["identical"],
+            k["pipeline"].as_str().unwrap_or(""),
+            f(&k["pipeline_vs_naive"])
         );
     }
     let al = &v["allocations_per_frame_after_first"];
