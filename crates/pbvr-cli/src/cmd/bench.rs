@@ -6,7 +6,7 @@
 
 use anyhow::{bail, Result};
 use pbvr_core::backend::{Backend, SplatKind};
-use pbvr_core::bench::{self, SplatBuffer};
+use pbvr_core::bench;
 use pbvr_core::{Control, Frame, Picture, RenderStats, Scene};
 use serde_json::{json, Value};
 use std::path::PathBuf;
