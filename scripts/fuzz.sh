@@ -33,6 +33,10 @@ LOGS="${FUZZ_LOG_DIR:-fuzz/target/logs}"
 if ! command -v cargo >/dev/null 2>&1 && [ -x "$HOME/.cargo/bin/cargo" ]; then
     export PATH="$HOME/.cargo/bin:$PATH"
 fi
+if ! cargo +nightly --version >/dev/null 2>&1 && command -v rustup >/dev/null 2>&1; then
+    echo "== installing the nightly toolchain (cargo-fuzz's sanitizer builds need it)"
+    rustup toolchain install nightly --profile minimal || true
+fi
 if ! cargo +nightly --version >/dev/null 2>&1; then
     echo "scripts/fuzz.sh: no nightly toolchain (cargo +nightly): install it with 'rustup toolchain install nightly'" >&2
     exit 2

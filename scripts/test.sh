@@ -125,3 +125,8 @@ fi
 echo "== browser tests (headless Chromium: WebGPU on SwiftShader, the CPU fallback)"
 node "$WEBTEST/browser.mjs" "$TARGET/web" ../shared/datasets "$TARGET/debug/pbvr" "$WEBTEST/out"
 echo "== disk: target $(du -sh "$TARGET" 2>/dev/null | cut -f1), free $(df -h . | awk 'NR==2 {print $4}')"
+
+# Coverage-guided fuzzing (docs/reliability.md): every target 30 s, so that a reader that
+# crashes at once on a mutated fixture fails CI (installs cargo-fuzz and nightly when missing).
+echo "== fuzzing: scripts/fuzz.sh 30"
+bash scripts/fuzz.sh 30
