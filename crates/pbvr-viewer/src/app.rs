@@ -514,8 +514,8 @@ impl ViewerApp {
                     "host_ms": device.host_ms,
                 });
                 if sc.script.soak_every.is_some() {
-                    line["rss_mb"] = serde_json::json!(crate::script::resident_bytes().map(|b| b as f64 / 1048576.0));
-                    let heap = crate::script::heap_bytes();
+                    line["rss_mb"] = serde_json::json!(crate::memory::resident_bytes().map(|b| b as f64 / 1048576.0));
+                    let heap = crate::memory::heap_bytes();
                     line["heap_mb"] = serde_json::json!(heap.map(|h| h.0 as f64 / 1048576.0));
                     line["heap_held_mb"] = serde_json::json!(heap.map(|h| h.1 as f64 / 1048576.0));
                     line["edit"] = serde_json::json!(edit);

@@ -20,6 +20,7 @@ pub mod app;
 pub mod camera_ops;
 pub mod controller;
 pub mod histogram;
+pub mod memory;
 pub mod script;
 pub mod session;
 
@@ -215,6 +216,7 @@ pub fn open_files(files: Vec<(PathBuf, Vec<u8>)>) -> Result<OpenedBytes> {
 /// `--backend` names (the GPU shares the window's wgpu device; `auto` falls back to the CPU
 /// with a notice), runs the script if any, and returns when the window is closed.
 pub fn run(args: ViewArgs, load: LoadFn<'_>) -> Result<()> {
+    memory::settle_allocator();
     if !(args.budget_ms.is_finite() && args.budget_ms > 0.0) {
         bail!("--budget-ms must be a positive number, got {}", args.budget_ms);
     }
