@@ -210,12 +210,13 @@ w(f"How to read it, and what limits the splat (measured here): the naive scatter
   "measured interleaved (atomic, binned, atomic, ... 3 times, rfa at 12 M candidates) generate+splat took "
   "164–167 ms with atomic against 172–193 ms with binned, so the pipeline keeps the atomic splat (`--splat binned` "
   "switches). The pipeline-with-each-splat table above runs them one after the other, not interleaved: trust the "
-  "interleaved figure. Cells: the view-independent plan is cached across frames (paper mode then does no per-cell "
-  "work per view, and reuses its stochastic-rounding offsets per seed and ensemble), so prepare is "
+  "interleaved figure. Cells: the view-independent plan is cached across frames, and paper mode keeps its accepted "
+  "particles per (plan, seed, ensemble) and places them per view, projecting each mesh point once per view "
+  "(docs/rendering.md), so prepare is "
   f"{J('cells_5000000')['stages_ms']['prepare']['median']:.1f} ms at 5 M cells against "
-  f"{J('cells_55000')['stages_ms']['prepare']['median']:.1f} ms at 55 k; what grows is generate+splat, {g1 / g0:.2f}× "
-  "(per-cell setup — four vertices projected, the scalar gradient — for ~2 candidates a cell at 5 M cells against "
-  "~200 at 55 k, and the vertex/scalar reads of 5 M cells no longer fitting in cache).\n")
+  f"{J('cells_55000')['stages_ms']['prepare']['median']:.1f} ms at 55 k, and generate+splat grows {g1 / g0:.2f}× "
+  f"(the resolve, {J('cells_5000000')['stages_ms']['resolve']['median']:.1f} against "
+  f"{J('cells_55000')['stages_ms']['resolve']['median']:.1f} ms, does not depend on the mesh).\n")
 text = "\n".join(L) + "\n"
 md = open(md_path).read() if os.path.exists(md_path) else "# Benchmarks\n"
 b, e = "<!-- pbvr-bench:begin -->", "<!-- pbvr-bench:end -->"

@@ -65,7 +65,8 @@ enum Command {
     Compare(cmd::compare::Args),
     /// Convergence figures: PSNR vs ensembles, subpixel level, p_max, layers, equal time (docs/quality.md).
     Converge(cmd::converge::Args),
-    /// Time N frames of a scene per stage, with the splat roofline.
+    /// Time N frames of a scene per stage, with the roofline (the frame's memory work alone). Paper mode's
+    /// later frames place the particles kept from the first (bit-identical pictures, docs/rendering.md).
     Bench(cmd::bench::Args),
     /// Write a mesh as K spatially coherent pieces (.pvtu + .vtu) with global cell ids, one per MPI rank.
     Partition(cmd::partition::Args),
