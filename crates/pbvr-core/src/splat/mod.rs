@@ -81,6 +81,14 @@ impl SplatBuffer {
         self.data[(y as usize) * self.width as usize + x as usize].load(Ordering::Relaxed)
     }
 
+    /// Whether the `n` subpixels from (x, y) along row y are all empty (the resolve's test for
+    /// a pixel without particles).
+    #[inline]
+    pub fn span_is_empty(&self, x: u32, y: u32, n: u32) -> bool {
+        let at = (y as usize) * self.width as usize + x as usize;
+        self.data[at..at + n as usize].iter().all(|a| a.load(Ordering::Relaxed) == EMPTY)
+    }
+
     /// All keys, row-major, as plain `u64`s to read or overwrite (a distributed renderer sends
     /// them and writes the composited keys back before resolving).
     pub fn keys_mut(&mut self) -> &mut [u64] {
