@@ -6,7 +6,7 @@
 //! Both are measured in the same state: right after the first (largest) scene is drawn again,
 //! since what a frame keeps follows its last scene. The warm-up is 1,000 frames, not 100: the
 //! frame's buffers keep their capacity, and the random scenes push that high-water mark up by
-//! about 8 % until a few hundred frames in, after which it stays put (the figures are in
+//! about 8 % within the first 1,000 frames, after which it stays put (the figures are in
 //! docs/reliability.md, frame 100's included). The test binary fixes glibc's allocator
 //! thresholds (one arena, a fixed 64 KiB mmap and trim threshold) so that the resident memory
 //! follows what the process holds: with the defaults, this 6 MiB process's resident memory
