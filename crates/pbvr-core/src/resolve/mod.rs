@@ -32,6 +32,46 @@ pub fn depth_range(l: usize, px: usize, py: usize, nearest: impl Fn(usize, usize
 
 pub use pbvr_kernels::resolve::zeta_blend;
 
+/// The sum of pixel (`px`, `py`)'s l × l subpixel colours, row by row: each the colour of its
+/// particle's scalar (blended by ζ with `depth_enhancement`) or the background when empty.
+#[inline]
+pub fn pixel_sum(
+    buffer: &SplatBuffer,
+    l: usize,
+    px: usize,
+    py: usize,
+    colors: &Lut<3>,
+    background: [f32; 3],
+    depth_enhancement: bool,
+) -> [f32; 3] {
+    let (zmin, zmax) = if depth_enhancement {
+        depth_range(l, px, py, |x, y| buffer.get(x as u32, y as u32))
+    } else {
+        (f32::INFINITY, 0.0)
+    };
+    let mut sum = [0.0f32; 3];
+    for sy in 0..l {
+        for sx in 0..l {
+            let k = buffer.get((px * l + sx) as u32, (py * l + sy) as u32);
+            let c = if k == EMPTY {
+                background
+            } else {
+                let (z, s) = unpack(k);
+                let c = colors.eval(s);
+                if depth_enhancement {
+                    zeta_blend(c, z, zmin, zmax, background)
+                } else {
+                    c
+                }
+            };
+            for i in 0..3 {
+                sum[i] += c[i];
+            }
+        }
+    }
+    sum
+}
+
 /// Resolves `buffer` (subpixel level `level`) and adds `weight` × the result into
 /// `acc` (row-major, W × H).
 ///
@@ -66,31 +106,7 @@ pub fn resolve_into(
                 }
                 continue;
             }
-            let (zmin, zmax) = if depth_enhancement {
-                depth_range(l, px, py, |x, y| buffer.get(x as u32, y as u32))
-            } else {
-                (f32::INFINITY, 0.0)
-            };
-            let mut sum = [0.0f32; 3];
-            for sy in 0..l {
-                for sx in 0..l {
-                    let k = buffer.get((px * l + sx) as u32, (py * l + sy) as u32);
-                    let c = if k == EMPTY {
-                        background
-                    } else {
-                        let (z, s) = unpack(k);
-                        let c = colors.eval(s);
-                        if depth_enhancement {
-                            zeta_blend(c, z, zmin, zmax, background)
-                        } else {
-                            c
-                        }
-                    };
-                    for i in 0..3 {
-                        sum[i] += c[i];
-                    }
-                }
-            }
+            let sum = pixel_sum(buffer, l, px, py, colors, background, depth_enhancement);
             for i in 0..3 {
                 out[i] += norm * sum[i];
             }
@@ -104,7 +120,7 @@ mod tests {
     use crate::splat::{pack, splat, Splat};
     use pbvr_kernels::hash::pcg4d;
 
-    /// The resolve without the empty-pixel shortcut: every subpixel looked at in turn.
+    /// The resolve without the empty-pixel shortcut: every pixel summed subpixel by subpixel.
     fn reference(
         buffer: &SplatBuffer,
         level: u32,
@@ -119,31 +135,7 @@ mod tests {
         let mut acc = vec![[0.0f32; 3]; w * h];
         for py in 0..h {
             for px in 0..w {
-                let (zmin, zmax) = if de {
-                    depth_range(l, px, py, |x, y| buffer.get(x as u32, y as u32))
-                } else {
-                    (f32::INFINITY, 0.0)
-                };
-                let mut sum = [0.0f32; 3];
-                for sy in 0..l {
-                    for sx in 0..l {
-                        let k = buffer.get((px * l + sx) as u32, (py * l + sy) as u32);
-                        let c = if k == EMPTY {
-                            bg
-                        } else {
-                            let (z, s) = unpack(k);
-                            let c = colors.eval(s);
-                            if de {
-                                zeta_blend(c, z, zmin, zmax, bg)
-                            } else {
-                                c
-                            }
-                        };
-                        for i in 0..3 {
-                            sum[i] += c[i];
-                        }
-                    }
-                }
+                let sum = pixel_sum(buffer, l, px, py, colors, bg, de);
                 for i in 0..3 {
                     acc[py * w + px][i] += norm * sum[i];
                 }
