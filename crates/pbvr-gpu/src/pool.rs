@@ -77,17 +77,40 @@ pub(crate) fn read_bytes(gpu: &Gpu, src: &wgpu::Buffer, offset: u64, len: u64, w
     let mut enc = d.create_command_encoder(&Default::default());
     enc.copy_buffer_to_buffer(src, offset, &staging, 0, size);
     gpu.queue.submit([enc.finish()]);
+    map_wait(gpu, &staging, len, what, what)
+}
+
+/// Maps `staging` for reading and waits for it (at most the device's timeout, `during` naming
+/// the wait); returns its first `len` bytes ([`take_mapped`]).
+pub(crate) fn map_wait(
+    gpu: &Gpu,
+    staging: &wgpu::Buffer,
+    len: u64,
+    during: &'static str,
+    what: &'static str,
+) -> Result<Vec<u8>> {
+    let size = len.next_multiple_of(4).max(4);
     let (tx, rx) = std::sync::mpsc::channel();
-    staging.map_async(wgpu::MapMode::Read, 0..size, move |r| {
+    staging.slice(0..size).map_async(wgpu::MapMode::Read, move |r| {
         let _ = tx.send(r);
     });
-    gpu.wait(what)?;
+    gpu.wait(during)?;
     match rx.try_recv() {
         Ok(Ok(())) => {}
         Ok(Err(e)) => return Err(GpuError::Readback { what, message: e.to_string() }),
         Err(_) => return Err(GpuError::Readback { what, message: "the map callback did not run".into() }),
     }
-    let view = staging.get_mapped_range(0..size).map_err(|e| GpuError::Readback { what, message: format!("{e:?}") })?;
+    take_mapped(staging, len, what)
+}
+
+/// The first `len` bytes of `staging`, mapped for reading over `len` rounded up to 4 bytes:
+/// copied out, and `staging` unmapped.
+pub(crate) fn take_mapped(staging: &wgpu::Buffer, len: u64, what: &'static str) -> Result<Vec<u8>> {
+    let size = len.next_multiple_of(4).max(4);
+    let view = staging
+        .slice(0..size)
+        .get_mapped_range()
+        .map_err(|e| GpuError::Readback { what, message: format!("{e:?}") })?;
     let mut out = view.to_vec();
     drop(view);
     staging.unmap();

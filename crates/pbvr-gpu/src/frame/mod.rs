@@ -534,22 +534,12 @@ impl GpuBackend {
             let d = self.gpu.device.clone();
             let mut enc = d.create_command_encoder(&Default::default());
             self.encode(&mut enc, &lay, draw, pixels, restore);
-            let picture_bytes = if self.exact { pixels * 12 } else { pixels * 4 };
-            if !self.exact {
-                let binds = self.binds.as_ref().expect("made by prepare");
-                let mut p = enc.begin_compute_pass(&Default::default());
-                self.present.rgba.dispatch(
-                    &mut p,
-                    &binds.present,
-                    pixels.div_ceil(64) as u32,
-                    self.gpu.caps.max_workgroups_per_dim,
-                );
-            }
+            let picture_bytes = pixels * self.pixel_bytes();
+            let src = self.encode_present(&mut enc, pixels)?;
             let stamps = self.timer.as_ref().and_then(|t| t.finish(&mut enc)).map(|(b, n)| (b.clone(), n));
             let stamp_bytes = stamps.as_ref().map_or(0, |s| s.1);
             let total = picture_bytes + words as u64 * 4 + stamp_bytes;
             let staging = self.pool.get(&d, "staging", total, U::MAP_READ | U::COPY_DST).clone();
-            let src = if self.exact { "acc" } else { "rgba" };
             enc.copy_buffer_to_buffer(pool_ref(&self.pool, src), 0, &staging, 0, picture_bytes);
             enc.copy_buffer_to_buffer(pool_ref(&self.pool, "counters"), 0, &staging, picture_bytes, words as u64 * 4);
             if let Some((b, n)) = &stamps {
@@ -564,17 +554,7 @@ impl GpuBackend {
                 continue;
             }
             overflow_error(counted.overflow, self.piece_cap)?;
-            let picture = &data[..picture_bytes as usize];
-            if self.exact {
-                let px: &[f32] = bytemuck::cast_slice(picture);
-                for (o, p) in out.iter_mut().zip(px.chunks_exact(3)) {
-                    *o = [p[0], p[1], p[2]];
-                }
-            } else {
-                for (o, p) in out.iter_mut().zip(picture.chunks_exact(4)) {
-                    *o = [p[0] as f32 / 255.0, p[1] as f32 / 255.0, p[2] as f32 / 255.0];
-                }
-            }
+            self.unpack(&data[..picture_bytes as usize], out);
             let times = stamps.as_ref().and(self.timer.as_ref()).map(|t| {
                 let at = (picture_bytes + words as u64 * 4) as usize;
                 let ticks: Vec<u64> = bytemuck::pod_collect_to_vec(&data[at..at + stamp_bytes as usize]);

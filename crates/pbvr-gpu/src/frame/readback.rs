@@ -85,13 +85,7 @@ impl GpuBackend {
                 1 => {
                     let f = self.inflight.pop_front().expect("front exists");
                     let bytes = f.words as u64 * 4;
-                    let data = f
-                        .buffer
-                        .slice(0..bytes)
-                        .get_mapped_range()
-                        .map_err(|e| GpuError::Readback { what: "a frame's counters", message: format!("{e:?}") })?
-                        .to_vec();
-                    f.buffer.unmap();
+                    let data = crate::pool::take_mapped(&f.buffer, bytes, "a frame's counters")?;
                     self.spare.push(f.buffer);
                     st.device.readback_bytes += bytes;
                     let counted = counters_at(&data, 0, f.words, f.base);
@@ -126,26 +120,40 @@ impl GpuBackend {
             let at = std::mem::offset_of!(FrameParams, scale) as u64;
             self.gpu.queue.write_buffer(pool_ref(&self.pool, "params"), at, bytemuck::bytes_of(&s));
         }
-        let bytes = if self.exact { pixels * 12 } else { pixels * 4 };
+        let bytes = pixels * self.pixel_bytes();
         let staging = self.pool.get(&d, "staging", bytes, U::MAP_READ | U::COPY_DST).clone();
-        if self.exact {
-            enc.copy_buffer_to_buffer(pool_ref(&self.pool, "acc"), 0, &staging, 0, bytes);
-        } else {
-            let b = self.binds.as_ref().ok_or_else(|| GpuError::Unsupported {
-                what: "reading a picture before any draw".into(),
-                advice: "draw the frame first",
-            })?;
-            let mut p = enc.begin_compute_pass(&Default::default());
-            self.present.rgba.dispatch(
-                &mut p,
-                &b.present,
-                pixels.div_ceil(64) as u32,
-                self.gpu.caps.max_workgroups_per_dim,
-            );
-            drop(p);
-            enc.copy_buffer_to_buffer(pool_ref(&self.pool, "rgba"), 0, &staging, 0, bytes);
-        }
+        let src = self.encode_present(enc, pixels)?;
+        enc.copy_buffer_to_buffer(pool_ref(&self.pool, src), 0, &staging, 0, bytes);
         Ok((staging, bytes))
+    }
+
+    /// Bytes of one read-back pixel: RGBA8, or three f32 when exact.
+    pub(super) fn pixel_bytes(&self) -> u64 {
+        if self.exact {
+            12
+        } else {
+            4
+        }
+    }
+
+    /// Makes the running picture readable: the present pass packs it into RGBA8 unless the
+    /// read is exact. Returns the pool buffer that then holds it ("rgba", or "acc" when exact).
+    pub(super) fn encode_present(&self, enc: &mut wgpu::CommandEncoder, pixels: u64) -> Result<&'static str> {
+        if self.exact {
+            return Ok("acc");
+        }
+        let b = self.binds.as_ref().ok_or_else(|| GpuError::Unsupported {
+            what: "reading a picture before any draw".into(),
+            advice: "draw the frame first",
+        })?;
+        let mut p = enc.begin_compute_pass(&Default::default());
+        self.present.rgba.dispatch(
+            &mut p,
+            &b.present,
+            pixels.div_ceil(64) as u32,
+            self.gpu.caps.max_workgroups_per_dim,
+        );
+        Ok("rgba")
     }
 
     pub(super) fn unpack(&self, data: &[u8], out: &mut [[f32; 3]]) {
@@ -211,16 +219,8 @@ impl GpuBackend {
             0 => Ok(false),
             1 => {
                 let r = self.reading.take().expect("checked above");
-                let size = r.bytes.next_multiple_of(4).max(4);
-                let mut data = r
-                    .staging
-                    .slice(0..size)
-                    .get_mapped_range()
-                    .map_err(|e| GpuError::Readback { what: "the picture", message: format!("{e:?}") })?
-                    .to_vec();
-                r.staging.unmap();
-                data.truncate(r.bytes as usize);
-                let pixels = data.len() / if self.exact { 12 } else { 4 };
+                let data = crate::pool::take_mapped(&r.staging, r.bytes, "the picture")?;
+                let pixels = data.len() / self.pixel_bytes() as usize;
                 if out.len() != pixels {
                     return Err(GpuError::Unsupported {
                         what: format!("a {pixels}-pixel picture read into {} pixels", out.len()),
@@ -275,26 +275,7 @@ impl GpuBackend {
 
 /// Maps `staging` and waits for it (the frame's one wait); returns its first `len` bytes.
 pub(super) fn map_wait(gpu: &Gpu, staging: &wgpu::Buffer, len: u64) -> Result<Vec<u8>> {
-    let size = len.next_multiple_of(4).max(4);
-    let (tx, rx) = std::sync::mpsc::channel();
-    staging.slice(0..size).map_async(wgpu::MapMode::Read, move |r| {
-        let _ = tx.send(r);
-    });
-    gpu.wait("drawing the frame")?;
-    match rx.try_recv() {
-        Ok(Ok(())) => {}
-        Ok(Err(e)) => return Err(GpuError::Readback { what: "the frame", message: e.to_string() }),
-        Err(_) => return Err(GpuError::Readback { what: "the frame", message: "the map callback did not run".into() }),
-    }
-    let view = staging
-        .slice(0..size)
-        .get_mapped_range()
-        .map_err(|e| GpuError::Readback { what: "the frame", message: format!("{e:?}") })?;
-    let mut out = view.to_vec();
-    drop(view);
-    staging.unmap();
-    out.truncate(len as usize);
-    Ok(out)
+    crate::pool::map_wait(gpu, staging, len, "drawing the frame", "the frame")
 }
 
 /// The `words` counters at byte `at` of a read-back, as statistics.
