@@ -33,6 +33,7 @@
 pub mod backend;
 pub mod bench;
 pub mod compare;
+pub mod derive;
 pub mod generate;
 pub mod io;
 pub mod limits;

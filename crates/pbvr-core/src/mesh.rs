@@ -38,6 +38,9 @@ pub struct Field {
     pub max: f64,
     /// Count of NaN/±Inf values over all components.
     pub nonfinite: usize,
+    /// The expression it was derived from (a scene's `derived_fields`, see [`crate::derive`]);
+    /// `None` for a field read from a file or given as an array.
+    pub expression: Option<String>,
 }
 
 impl Field {
@@ -58,7 +61,7 @@ impl Field {
         if min > max {
             (min, max) = (f64::NAN, f64::NAN);
         }
-        Field { name: name.to_string(), location, components, values: out, min, max, nonfinite }
+        Field { name: name.to_string(), location, components, values: out, min, max, nonfinite, expression: None }
     }
 
     /// Number of tuples (points or tetrahedra) the field covers.

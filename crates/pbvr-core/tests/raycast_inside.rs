@@ -59,7 +59,15 @@ fn tf() -> TransferFunction {
 }
 
 fn scene(camera: Camera, pbvr: PbvrSettings) -> Scene {
-    Scene { mesh: None, field: "f".into(), camera, background: [0.05, 0.05, 0.1], transfer_function: tf(), pbvr }
+    Scene {
+        mesh: None,
+        field: "f".into(),
+        camera,
+        background: [0.05, 0.05, 0.1],
+        transfer_function: tf(),
+        pbvr,
+        derived_fields: Vec::new(),
+    }
 }
 
 /// Point location in the full block: each tetrahedron's inverse barycentric map.

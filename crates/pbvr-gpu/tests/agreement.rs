@@ -144,6 +144,7 @@ fn block_scene(projection: Projection, mode: Mode) -> (Mesh, Scene) {
         background: [0.05, 0.05, 0.1],
         transfer_function: tf,
         pbvr,
+        derived_fields: Vec::new(),
     };
     (mesh, scene)
 }

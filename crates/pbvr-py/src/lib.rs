@@ -529,7 +529,8 @@ impl PyScene {
     #[pyo3(signature = (mesh, partial="{}"))]
     fn for_mesh(mesh: &Mesh, partial: &str) -> PyResult<PyScene> {
         let spec = SceneSpec::parse(partial, Path::new(".")).map_err(err)?;
-        Ok(PyScene { scene: spec.complete(&mesh.mesh, mesh.cells_in, None).map_err(err)?.0 })
+        let m = with_derived(mesh.mesh.clone(), &spec)?;
+        Ok(PyScene { scene: spec.complete(&m, mesh.cells_in, None).map_err(err)?.0 })
     }
 
     /// The whole scene as JSON text (every key written, colours as rgb_points).
@@ -790,8 +791,9 @@ fn _render(
     let mut spec = SceneSpec::parse(partial, Path::new(".")).map_err(err)?;
     o.apply_settings(&mut spec.pbvr).map_err(err)?;
     let size = o.checked_size().map_err(err)?;
-    let (scene, _) = spec.complete(&mesh.mesh, mesh.cells_in, size).map_err(err)?;
-    render_scene_of(py, mesh.mesh.clone(), scene, method, backend, threads)
+    let m = py.detach(|| with_derived(mesh.mesh.clone(), &spec))?;
+    let (scene, _) = spec.complete(&m, mesh.cells_in, size).map_err(err)?;
+    render_scene_of(py, m, scene, method, backend, threads)
 }
 
 /// _render_scene(scene, mesh=None, ...): renders a scene (a `Scene`, or a scene file: blocks
@@ -836,8 +838,20 @@ fn _render_scene(
             (Arc::new(l.mesh), n)
         }
     };
+    let m = py.detach(|| with_derived(m, &spec))?;
     let (s, _) = spec.complete(&m, cells_in, size).map_err(err)?;
     render_scene_of(py, m, s, method, backend, threads)
+}
+
+/// `mesh` with the derived fields of `spec` (a copy when it lacks them: the caller's mesh is
+/// left as it was).
+fn with_derived(mesh: Arc<pbvr_core::Mesh>, spec: &SceneSpec) -> PyResult<Arc<pbvr_core::Mesh>> {
+    if pbvr_core::derive::is_applied(&mesh, &spec.derived_fields) {
+        return Ok(mesh);
+    }
+    let mut m = (*mesh).clone();
+    pbvr_core::derive::apply(&mut m, &spec.derived_fields).map_err(err)?;
+    Ok(Arc::new(m))
 }
 
 /// An 8-bit RGB image from a path (PNG), an `Image`, or a (h, w, 3) uint8 array.

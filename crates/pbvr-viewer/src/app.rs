@@ -456,7 +456,11 @@ impl ViewerApp {
             match l.next() {
                 Ok(Some(Loaded::Volume(v))) => {
                     l.done += 1;
-                    self.session.add_volume(v);
+                    if let Err(e) = self.session.add_volume(v) {
+                        let msg = format!("{e:#}");
+                        self.status = format!("load failed: {msg}");
+                        self.error = Some(msg);
+                    }
                 }
                 Ok(Some(Loaded::Failed(msg))) => {
                     l.done += 1;

@@ -146,7 +146,8 @@ pub fn open(args: &ViewArgs, load: LoadFn<'_>) -> Result<Opened> {
         rest.push((i as f64, p.clone()));
     }
     let cells_in_file: usize = loaded.report.cells_in.values().sum();
-    let mesh = loaded.mesh;
+    let mut mesh = loaded.mesh;
+    pbvr_core::derive::apply(&mut mesh, &spec.derived_fields)?;
     let (mut scene, _taken) = spec.complete(&mesh, cells_in_file, None)?;
     scene.mesh = Some(first_path.clone());
     Ok((Volume { mesh: Arc::new(mesh), path: Some(first_path), time: first_time }, scene, rest))

@@ -108,11 +108,23 @@ fn start_knobs(scene: &Scene) -> Knobs {
     }
 }
 
+/// Adds the derived fields `derived` to `v`'s mesh unless it holds them already (a mesh
+/// shared with another volume list is copied first).
+pub fn derive_volume(v: &mut Volume, derived: &pbvr_core::derive::DerivedFields) -> Result<()> {
+    if !pbvr_core::derive::is_applied(&v.mesh, derived) {
+        pbvr_core::derive::apply(Arc::make_mut(&mut v.mesh), derived)?;
+    }
+    Ok(())
+}
+
 impl Session {
     /// A session showing `scene` of the first of `volumes` on `backend`, holding `target_ms`.
-    pub fn new(volumes: Vec<Volume>, scene: Scene, backend: Box<dyn Backend>, target_ms: f64) -> Result<Session> {
+    pub fn new(mut volumes: Vec<Volume>, scene: Scene, backend: Box<dyn Backend>, target_ms: f64) -> Result<Session> {
         if volumes.is_empty() {
             bail!("nothing to view: no mesh");
+        }
+        for v in &mut volumes {
+            derive_volume(v, &scene.derived_fields)?;
         }
         if !(target_ms.is_finite() && target_ms > 0.0) {
             bail!("the frame budget must be a positive number of ms, got {target_ms}");
@@ -212,9 +224,12 @@ impl Session {
         self.current
     }
 
-    /// Adds a volume (a series member loaded in the background).
-    pub fn add_volume(&mut self, v: Volume) {
+    /// Adds a volume (a series member loaded in the background), with the scene's derived
+    /// fields.
+    pub fn add_volume(&mut self, mut v: Volume) -> Result<()> {
+        derive_volume(&mut v, &self.scene.derived_fields)?;
         self.volumes.push(v);
+        Ok(())
     }
 
     /// Shows volume `i` (its field must exist); the picture restarts.

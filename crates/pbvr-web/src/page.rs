@@ -161,12 +161,13 @@ async fn first_volume_unsized(q: &Query) -> Result<First, String> {
     };
     let opened = async {
         let files = fetch::files(url).await?;
-        let (v, mut scene, rest) = pbvr_viewer::open_files(files).map_err(|e| format!("{e:#}"))?;
+        let (mut v, mut scene, rest) = pbvr_viewer::open_files(files).map_err(|e| format!("{e:#}"))?;
         if let Some(s) = &q.scene {
             let text = String::from_utf8(fetch::bytes(s).await?).map_err(|_| format!("{s}: not UTF-8 text"))?;
             let mut spec =
                 pbvr_core::scene::SceneSpec::parse(&text, std::path::Path::new("")).map_err(|e| format!("{s}: {e}"))?;
             spec.mesh = v.path.clone();
+            pbvr_viewer::session::derive_volume(&mut v, &spec.derived_fields).map_err(|e| format!("{s}: {e:#}"))?;
             let (full, _) = spec.complete(&v.mesh, v.mesh.tets.len(), None).map_err(|e| format!("{s}: {e}"))?;
             scene = full;
             scene.mesh = v.path.clone();

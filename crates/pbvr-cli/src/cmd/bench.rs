@@ -66,7 +66,8 @@ pub fn run(a: Args) -> Result<()> {
     a.overrides.apply(&mut scene)?;
     let kind = if a.splat == "atomic" { SplatKind::Atomic } else { SplatKind::Binned };
     let t = Instant::now();
-    let loaded = crate::cmd::info::load_with_bar(scene.mesh_path()?)?;
+    let mut loaded = crate::cmd::info::load_with_bar(scene.mesh_path()?)?;
+    pbvr_core::derive::apply(&mut loaded.mesh, &scene.derived_fields)?;
     let load_ms = t.elapsed().as_secs_f64() * 1e3;
     let mesh = &loaded.mesh;
     let threads = a.overrides.threads;

@@ -133,7 +133,8 @@ pub fn run(a: Args) -> Result<()> {
     let mut loaded = Vec::new();
     for path in &scenes {
         let scene = Scene::load(path)?;
-        let mesh = pbvr_core::io::load(scene.mesh_path()?)?.mesh;
+        let mut mesh = pbvr_core::io::load(scene.mesh_path()?)?.mesh;
+        pbvr_core::derive::apply(&mut mesh, &scene.derived_fields)?;
         loaded.push((path.clone(), scene, mesh));
     }
     let mut cases = Vec::new();

@@ -30,6 +30,11 @@ pub struct Args {
     /// (`load_seconds_repeat` in the JSON; the rest describes the first load).
     #[arg(long, default_value_t = 1)]
     repeat: usize,
+    /// A derived field NAME=EXPRESSION (repeatable), listed in `fields` like the loaded ones
+    /// with its range and `expression` (the language: docs/scene.md, "derived_fields");
+    /// `--derive-ms` of the JSON is the time its evaluation took.
+    #[arg(long, value_name = "NAME=EXPR")]
+    derive: Vec<String>,
 }
 
 /// Loads `file`, with an indicatif bar on stderr (terminals only) after ~0.5 s.
@@ -85,6 +90,9 @@ pub fn to_json(l: &Loaded) -> Value {
                 "max": f.max,
                 "nonfinite": f.nonfinite,
             });
+            if let Some(e) = &f.expression {
+                o["expression"] = json!(e);
+            }
             let derived = derived(m, f);
             if let Some((_, mag)) = derived.first() {
                 o["magnitude_min"] = json!(mag.min);
@@ -128,7 +136,12 @@ pub fn run(a: Args) -> Result<()> {
     if a.repeat == 0 || a.repeat > 1000 {
         anyhow::bail!("--repeat must be in 1..=1000, got {}", a.repeat);
     }
-    let l = load_with_bar(&file)?;
+    let mut l = load_with_bar(&file)?;
+    let expressions: Vec<(String, String)> =
+        a.derive.iter().map(|d| pbvr_core::derive::parse_assignment(d)).collect::<pbvr_core::Result<_>>()?;
+    let t = std::time::Instant::now();
+    pbvr_core::derive::apply(&mut l.mesh, &expressions)?;
+    let derive_ms = t.elapsed().as_secs_f64() * 1e3;
     let mut times = vec![l.report.load_seconds];
     for _ in 1..a.repeat {
         times.push(io::load(&file)?.report.load_seconds);
@@ -137,6 +150,9 @@ pub fn run(a: Args) -> Result<()> {
         let mut v = to_json(&l);
         if a.repeat > 1 {
             v["load_seconds_repeat"] = json!(times);
+        }
+        if !expressions.is_empty() {
+            v["derive_ms"] = json!(derive_ms);
         }
         println!("{}", serde_json::to_string(&v)?);
         return Ok(());
@@ -160,7 +176,14 @@ pub fn run(a: Args) -> Result<()> {
             Location::Cell => "cell",
         };
         let nf = if f.nonfinite > 0 { format!(", {} non-finite", f.nonfinite) } else { String::new() };
-        println!("  field {:<20} {loc}, {} comp., [{}, {}]{nf}", format!("'{}'", f.name), f.components, f.min, f.max);
+        let expr = f.expression.as_ref().map(|e| format!("  = {e}")).unwrap_or_default();
+        println!(
+            "  field {:<20} {loc}, {} comp., [{}, {}]{nf}{expr}",
+            format!("'{}'", f.name),
+            f.components,
+            f.min,
+            f.max
+        );
         for (pv, d) in derived(m, f) {
             let nf = if d.nonfinite > 0 { format!(", {} non-finite", d.nonfinite) } else { String::new() };
             println!("        {:<20} [{}, {}]{nf}  (ParaView: {pv})", format!("'{}'", d.name), d.min, d.max);
@@ -181,6 +204,9 @@ pub fn run(a: Args) -> Result<()> {
         m.memory_bytes() as f64 / m.tets.len().max(1) as f64
     );
     println!("  load time     : {:.3} s", r.load_seconds);
+    if !expressions.is_empty() {
+        println!("  derived in    : {derive_ms:.1} ms");
+    }
     if a.repeat > 1 {
         let [median, min, max] = pbvr_core::bench::summary(&times);
         let label = format!("{} loads", a.repeat);

@@ -52,6 +52,9 @@ pub fn run(
     let loaded = load_part(&path, rank, size, by);
     let (mut mesh, part) = ranks.agree("loading the mesh", loaded).map_err(anyhow::Error::msg)?;
     let load_ms = t0.elapsed().as_secs_f64() * 1e3;
+    // Derived fields per rank, on its part (their ranges are then agreed with the others').
+    let derived = pbvr_core::derive::apply(&mut mesh, &spec.derived_fields).map_err(|e| e.to_string());
+    ranks.agree("deriving fields", derived).map_err(anyhow::Error::msg)?;
     mesh.bounds = ranks.bounds(mesh.bounds);
     // Defaults the scene leaves to the mesh come from the whole mesh: its fields' ranges and
     // its cell count (the bounds are global already).

@@ -29,6 +29,10 @@ pub struct Args {
     /// Vector fields give NAME_magnitude and NAME_0.. (ParaView's NAME_Magnitude, NAME_X.. too).
     #[arg(long)]
     field: Option<String>,
+    /// A derived field NAME=EXPRESSION (repeatable; added to the scene's `derived_fields`,
+    /// replacing one of the same name): draw it with `--field NAME`.
+    #[arg(long, value_name = "NAME=EXPR")]
+    derive: Vec<String>,
     /// Write the complete scene that was rendered (every default filled in) to FILE.json.
     #[arg(long, value_name = "FILE.json")]
     save_scene: Option<PathBuf>,
@@ -180,6 +184,19 @@ fn warn_if_empty(mesh: &Mesh, scene: &Scene, pic: &pbvr_core::Picture, cells: Op
     }
 }
 
+/// Adds `--derive NAME=EXPR` arguments to the scene's derived fields (one of the same name
+/// is replaced), checking their syntax.
+pub fn add_derived(spec: &mut SceneSpec, args: &[String]) -> Result<()> {
+    for d in args {
+        let (name, text) = pbvr_core::derive::parse_assignment(d)?;
+        pbvr_core::derive::parse(&text)
+            .map_err(|p| anyhow::anyhow!("scene: key 'derived_fields.{name}': at character {}: {}", p.at, p.message))?;
+        spec.derived_fields.retain(|(n, _)| n != &name);
+        spec.derived_fields.push((name, text));
+    }
+    Ok(())
+}
+
 /// Whether `path` is a scene file (JSON) rather than a mesh: by extension, else by content.
 fn is_scene_file(path: &Path) -> Result<bool> {
     let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
@@ -216,6 +233,7 @@ pub fn run(a: Args) -> Result<()> {
     if let Some(f) = &a.field {
         spec.field = Some(f.clone());
     }
+    add_derived(&mut spec, &a.derive)?;
     a.overrides.apply_settings(&mut spec.pbvr)?;
     let size = a.overrides.size()?;
     if a.mpi {
@@ -228,7 +246,8 @@ pub fn run(a: Args) -> Result<()> {
     }
     let t = Instant::now();
     let mesh_path = spec.mesh.clone().ok_or_else(|| anyhow::anyhow!("scene: key 'mesh': missing"))?;
-    let loaded = crate::cmd::info::load_with_bar(&mesh_path)?;
+    let mut loaded = crate::cmd::info::load_with_bar(&mesh_path)?;
+    pbvr_core::derive::apply(&mut loaded.mesh, &spec.derived_fields)?;
     let load_ms = t.elapsed().as_secs_f64() * 1e3;
     let cells_in_file: usize = loaded.report.cells_in.values().sum();
     let (scene, taken) = spec.complete(&loaded.mesh, cells_in_file, size)?;

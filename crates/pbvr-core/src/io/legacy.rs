@@ -144,6 +144,7 @@ impl<'a> Cur<'a> {
                     min: r.min,
                     max: r.max,
                     nonfinite: r.nonfinite,
+                    expression: None,
                 }
             }
             Vals::F(v) => Field::from_f64(&name, Location::Point, components, &v),

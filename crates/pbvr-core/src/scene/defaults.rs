@@ -97,6 +97,14 @@ impl SceneSpec {
                 f
             }
         };
+        for (name, text) in &self.derived_fields {
+            if !mesh.fields.iter().any(|f| &f.name == name && f.expression.as_deref() == Some(text.as_str())) {
+                return Err(Error::Internal(format!(
+                    "derived field '{name}' was not added to the mesh before the scene was completed \
+                     (pbvr_core::derive::apply)"
+                )));
+            }
+        }
         let fd = mesh.field(&field).map_err(|e| Error::scene("field", e.to_string()))?;
 
         let image = match (self.image, size) {
@@ -166,6 +174,7 @@ impl SceneSpec {
             background: image.background,
             transfer_function,
             pbvr: self.pbvr.clone(),
+            derived_fields: self.derived_fields.clone(),
         };
         // Every front end completes its scene here: the limits (buffer sizes included) are
         // checked before any buffer is made.
@@ -217,7 +226,7 @@ pub fn to_json(scene: &Scene, mesh: &str) -> serde_json::Value {
     if let Some(n) = p.particles {
         pbvr["particles"] = json!(n);
     }
-    json!({
+    let mut v = json!({
         "mesh": mesh,
         "field": scene.field,
         "camera": cam,
@@ -229,14 +238,21 @@ pub fn to_json(scene: &Scene, mesh: &str) -> serde_json::Value {
             "unit_distance": t.unit_distance,
         },
         "pbvr": pbvr,
-    })
+    });
+    if !scene.derived_fields.is_empty() {
+        let derived: serde_json::Map<String, serde_json::Value> =
+            scene.derived_fields.iter().map(|(n, e)| (n.clone(), json!(e))).collect();
+        v["derived_fields"] = serde_json::Value::Object(derived);
+    }
+    v
 }
 
 /// [`to_json`] as text in the scene format's key order, one block per line.
 pub fn to_json_text(scene: &Scene, mesh: &str) -> String {
     let v = to_json(scene, mesh);
-    let keys = ["mesh", "field", "camera", "image", "transfer_function", "pbvr"];
-    let lines: Vec<String> = keys.iter().map(|k| format!("  \"{k}\": {}", v[*k])).collect();
+    let keys = ["mesh", "field", "derived_fields", "camera", "image", "transfer_function", "pbvr"];
+    let lines: Vec<String> =
+        keys.iter().filter(|k| v.get(**k).is_some()).map(|k| format!("  \"{k}\": {}", v[*k])).collect();
     format!("{{\n{}\n}}\n", lines.join(",\n"))
 }
 

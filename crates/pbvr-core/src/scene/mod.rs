@@ -91,6 +91,9 @@ pub struct Scene {
     pub transfer_function: TransferFunction,
     /// Renderer knobs.
     pub pbvr: PbvrSettings,
+    /// `derived_fields`: new fields by expression (name, expression), added to the mesh by
+    /// [`crate::derive::apply`] before the scene is drawn.
+    pub derived_fields: crate::derive::DerivedFields,
 }
 
 fn obj<'a>(v: &'a Value, key: &str) -> Result<&'a Map<String, Value>> {
@@ -160,6 +163,7 @@ impl Scene {
             background: [0.0; 3],
             transfer_function,
             pbvr: PbvrSettings::default(),
+            derived_fields: Vec::new(),
         }
     }
 
@@ -251,6 +255,8 @@ pub struct SceneSpec {
     pub has_transfer_function: bool,
     /// Renderer knobs (`pbvr` block, missing keys at their defaults).
     pub pbvr: PbvrSettings,
+    /// `derived_fields` (name, expression), in the file's order.
+    pub derived_fields: crate::derive::DerivedFields,
 }
 
 impl Default for SceneSpec {
@@ -264,6 +270,7 @@ impl Default for SceneSpec {
             transfer_function: TfSpec::default(),
             has_transfer_function: false,
             pbvr: PbvrSettings::default(),
+            derived_fields: Vec::new(),
         }
     }
 }
@@ -312,8 +319,15 @@ impl SceneSpec {
         })?;
         let camera = Camera::new(c.position, c.focal_point, c.view_up, c.projection, im.width, im.height)?;
         let transfer_function = TransferFunction::new(range, rgb, opacity, ud)?;
-        let scene =
-            Scene { mesh: self.mesh, field, camera, background: im.background, transfer_function, pbvr: self.pbvr };
+        let scene = Scene {
+            mesh: self.mesh,
+            field,
+            camera,
+            background: im.background,
+            transfer_function,
+            pbvr: self.pbvr,
+            derived_fields: self.derived_fields,
+        };
         limits::check_scene(&scene)?;
         Ok(scene)
     }
@@ -325,7 +339,39 @@ impl SceneSpec {
         let root: Value =
             serde_json::from_str(text).map_err(|e| Error::scene("(file)", format!("not valid JSON: {e}")))?;
         let r = obj(&root, "(root)")?;
-        check_keys(r, "", &["mesh", "field", "camera", "image", "transfer_function", "colormap", "pbvr"])?;
+        check_keys(
+            r,
+            "",
+            &["mesh", "field", "camera", "image", "transfer_function", "colormap", "pbvr", "derived_fields"],
+        )?;
+        let derived_fields = match r.get("derived_fields") {
+            None => Vec::new(),
+            Some(v) => {
+                let m = obj(v, "derived_fields")?;
+                let mut out = Vec::new();
+                for (name, e) in m {
+                    let k = format!("derived_fields.{name}");
+                    let text = match e {
+                        Value::String(t) => t.clone(),
+                        Value::Number(n) => n.to_string(),
+                        _ => {
+                            return Err(Error::scene(
+                                &k,
+                                format!("must be an expression (a string) or a number, got {e}"),
+                            ))
+                        }
+                    };
+                    if name.trim().is_empty() {
+                        return Err(Error::scene("derived_fields", "a derived field needs a name"));
+                    }
+                    // Syntax is checked now, so a bad expression is named before any load.
+                    crate::derive::parse(&text)
+                        .map_err(|p| Error::scene(&k, format!("at character {}: {}", p.at, p.message)))?;
+                    out.push((name.clone(), text));
+                }
+                out
+            }
+        };
         let mesh = match r.get("mesh") {
             Some(m) => Some(m.as_str().ok_or_else(|| Error::scene("mesh", "must be a string"))?),
             None => None,
@@ -508,6 +554,7 @@ impl SceneSpec {
             transfer_function: tf,
             has_transfer_function: has_tf,
             pbvr,
+            derived_fields,
         })
     }
 }

@@ -24,7 +24,15 @@ pub fn block_with(b: Block, f: impl Fn([f64; 3]) -> f64) -> Mesh {
 
 /// A scene of field `f` on a generated mesh, black background.
 pub fn scene(camera: Camera, tf: TransferFunction, pbvr: PbvrSettings) -> Scene {
-    Scene { mesh: None, field: "f".into(), camera, background: [0.0; 3], transfer_function: tf, pbvr }
+    Scene {
+        mesh: None,
+        field: "f".into(),
+        camera,
+        background: [0.0; 3],
+        transfer_function: tf,
+        pbvr,
+        derived_fields: Vec::new(),
+    }
 }
 
 /// White, constant opacity `a` per `ud`.

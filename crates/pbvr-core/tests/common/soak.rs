@@ -163,6 +163,17 @@ impl Scenes {
             ..PbvrSettings::default()
         };
         let background = [self.unit(), 0.0, 0.1];
-        (mi, Scene { mesh: None, field: field.into(), camera, background, transfer_function: tf, pbvr })
+        (
+            mi,
+            Scene {
+                mesh: None,
+                field: field.into(),
+                camera,
+                background,
+                transfer_function: tf,
+                pbvr,
+                derived_fields: Vec::new(),
+            },
+        )
     }
 }
