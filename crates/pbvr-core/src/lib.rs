@@ -39,6 +39,7 @@ pub mod io;
 pub mod limits;
 pub mod raycast;
 pub mod scene;
+pub mod series;
 
 mod error;
 mod frame;

@@ -42,9 +42,20 @@ pub struct Args {
     /// through each pixel centre, emission–absorption integrated exactly per tetrahedron).
     #[arg(long, value_parser = ["particles", "raycast"], default_value = "particles")]
     method: String,
-    /// Print one JSON object on stdout instead of the summary.
+    /// Print one JSON object on stdout instead of the summary (for a series: `steps`, one
+    /// object per step, with `range`, `field`, `written` and `of`).
     #[arg(long)]
     json: bool,
+    /// A `.pvd` series: which steps to draw, `all`, `first` (the default), a step index `N`
+    /// (from 0) or `t=VALUE` (its time value). Several steps need an `-o` pattern:
+    /// `-o frames/step_%04d.png` (`%d`, `%0Nd`: the step's index).
+    #[arg(long, value_name = "all|N|t=VALUE")]
+    time: Option<String>,
+    /// A series' transfer-function range when the scene gives none: `first` (the first drawn
+    /// step's field range) or `all` (the union over every step, ParaView's "rescale over all
+    /// timesteps": no flicker; it replaces the scene's range too).
+    #[arg(long, value_parser = ["first", "all"], default_value = "first")]
+    range: String,
     /// Distributed: run under `mpirun -n N`; each rank draws its own part of the mesh (its run
     /// of a `.pvtu`'s pieces, or a spatial slice of one file) and rank 0 writes the picture
     /// (docs/mpi.md). Needs a build with `--features mpi`.
@@ -119,13 +130,31 @@ pub fn render_and_report(
     load_ms: f64,
     defaults_taken: &[String],
 ) -> Result<RenderStats> {
-    let backend = crate::cmd::backend::choose(backend, SplatKind::Atomic)?;
+    let mut frame = Frame::new(crate::cmd::backend::choose(backend, SplatKind::Atomic)?);
+    let (stats, write_ms) = pbvr_core::with_threads(threads, || Ok(render_step(&mut frame, mesh, scene, output)))??;
+    if json {
+        println!("{}", step_json(&stats, output, load_ms, write_ms, defaults_taken)?);
+    } else {
+        print_summary(&stats, output, load_ms, write_ms);
+    }
+    Ok(stats)
+}
+
+/// Renders one picture on `frame` (a progress bar on a terminal, Ctrl-C cancels), writes it
+/// to `output` and warns on stderr if it is (nearly) empty. Returns the statistics and the
+/// write time (ms).
+fn render_step<B: pbvr_core::backend::Backend>(
+    frame: &mut Frame<B>,
+    mesh: &Mesh,
+    scene: &Scene,
+    output: &Path,
+) -> Result<(RenderStats, f64)> {
     let bar = crate::cmd::progress::Bar::new("rendering");
     let progress = |f: f64| bar.set(f);
     let control =
         Control { cancel: Some(crate::cmd::progress::interrupted()), progress: Some(&progress), ..Default::default() };
     let mut pic = Picture::filled(scene.camera.width, scene.camera.height, [0.0; 3]);
-    let stats = pbvr_core::with_threads(threads, || Frame::new(backend).render_into(mesh, scene, control, &mut pic));
+    let stats = frame.render_into(mesh, scene, control, &mut pic);
     bar.finish();
     let stats = stats?;
     let t = Instant::now();
@@ -134,46 +163,199 @@ pub fn render_and_report(
     let cells =
         CellCounts { total: stats.cells_total, culled: stats.cells_culled, near_clipped: stats.cells_near_clipped };
     warn_if_empty(mesh, scene, &pic, Some(cells));
-    if json {
-        let mut v = serde_json::to_value(&stats)?;
-        if let Value::Object(m) = &mut v {
-            m.insert("output".into(), json!(output.display().to_string()));
-            m.insert("particles_per_s".into(), json!(stats.candidates_per_s));
-            m.insert("defaults".into(), json!(defaults_taken));
-            if let Some(Value::Object(s)) = m.get_mut("stages_ms") {
-                s.insert("load".into(), json!(load_ms));
-                s.insert("write".into(), json!(write_ms));
-            }
+    Ok((stats, write_ms))
+}
+
+/// The JSON object `pbvr render --json` prints for one picture.
+fn step_json(
+    stats: &RenderStats,
+    output: &Path,
+    load_ms: f64,
+    write_ms: f64,
+    defaults_taken: &[String],
+) -> Result<Value> {
+    let mut v = serde_json::to_value(stats)?;
+    if let Value::Object(m) = &mut v {
+        m.insert("output".into(), json!(output.display().to_string()));
+        m.insert("particles_per_s".into(), json!(stats.candidates_per_s));
+        m.insert("defaults".into(), json!(defaults_taken));
+        if let Some(Value::Object(s)) = m.get_mut("stages_ms") {
+            s.insert("load".into(), json!(load_ms));
+            s.insert("write".into(), json!(write_ms));
         }
-        println!("{v}");
-    } else {
-        let s = &stats;
-        println!(
-            "{}: {}x{}, {:?} mode, l = {}, {} ensemble(s), {} layer(s), seed {}, {} threads",
-            output.display(),
-            s.width,
-            s.height,
-            s.mode,
-            s.subpixel_level,
-            s.ensembles,
-            s.layers,
-            s.seed,
-            s.threads
-        );
-        println!(
-            "cells: {} total, {} sampled, {} skipped (transparent), {} culled (off-screen), {} near-clipped",
-            s.cells_total, s.cells_sampled, s.cells_skipped, s.cells_culled, s.cells_near_clipped
-        );
-        println!(
-            "particles: {} generated ({:.4e} expected per ensemble), {} accepted, {} drawn",
-            s.candidates, s.candidates_expected, s.accepted, s.drawn
-        );
-        println!(
-            "time: load {:.1} ms, prepare {:.1} ms, sample+splat {:.1} ms, resolve {:.1} ms, write {:.1} ms; frame {:.1} ms ({:.1} M particles/s)",
-            load_ms, s.stages_ms.prepare, s.stages_ms.sample_splat, s.stages_ms.resolve, write_ms, s.frame_ms, s.candidates_per_s / 1e6
+    }
+    Ok(v)
+}
+
+/// The summary `pbvr render` prints for one picture.
+fn print_summary(s: &RenderStats, output: &Path, load_ms: f64, write_ms: f64) {
+    println!(
+        "{}: {}x{}, {:?} mode, l = {}, {} ensemble(s), {} layer(s), seed {}, {} threads",
+        output.display(),
+        s.width,
+        s.height,
+        s.mode,
+        s.subpixel_level,
+        s.ensembles,
+        s.layers,
+        s.seed,
+        s.threads
+    );
+    println!(
+        "cells: {} total, {} sampled, {} skipped (transparent), {} culled (off-screen), {} near-clipped",
+        s.cells_total, s.cells_sampled, s.cells_skipped, s.cells_culled, s.cells_near_clipped
+    );
+    println!(
+        "particles: {} generated ({:.4e} expected per ensemble), {} accepted, {} drawn",
+        s.candidates, s.candidates_expected, s.accepted, s.drawn
+    );
+    println!(
+        "time: load {:.1} ms, prepare {:.1} ms, sample+splat {:.1} ms, resolve {:.1} ms, write {:.1} ms; frame {:.1} ms ({:.1} M particles/s)",
+        load_ms, s.stages_ms.prepare, s.stages_ms.sample_splat, s.stages_ms.resolve, write_ms, s.frame_ms, s.candidates_per_s / 1e6
+    );
+}
+
+/// What `pbvr render` of a series was asked for.
+struct SeriesRequest<'a> {
+    /// `--time`.
+    time: &'a str,
+    /// `--range all`.
+    range_all: bool,
+    /// `-o`, a pattern when several steps are drawn.
+    output: &'a Path,
+    /// `--method`.
+    method: &'a str,
+    /// `--backend`.
+    backend: &'a str,
+    /// `--threads`.
+    threads: Option<usize>,
+    /// `--json`.
+    json: bool,
+    /// `--size`.
+    size: Option<(u32, u32)>,
+    /// `--save-scene`.
+    save_scene: Option<&'a Path>,
+}
+
+/// `pbvr render` of a `.pvd` series (or a scene whose mesh is one) with `--time` or
+/// `--range all`: one camera and one transfer function for every chosen step (completed on
+/// the first chosen step; the range over all steps with `--range all`), each step's picture
+/// written to its name from the `-o` pattern; the next step loads while one renders, and
+/// Ctrl-C keeps the pictures written so far.
+fn render_series(
+    mut spec: SceneSpec,
+    first: pbvr_core::Loaded,
+    series: Vec<(f64, PathBuf)>,
+    r: &SeriesRequest<'_>,
+    mesh_path: &Path,
+) -> Result<()> {
+    use pbvr_core::series::{self, Prefetch, Steps};
+    let times: Vec<f64> = series.iter().map(|s| s.0).collect();
+    let chosen = Steps::parse(r.time)?.select(&times)?;
+    if chosen.len() > 1 && !series::has_pattern(r.output) {
+        anyhow::bail!(
+            "-o {}: {} steps need a name pattern with the step number, e.g. frames/step_%04d.png",
+            r.output.display(),
+            chosen.len()
         );
     }
-    Ok(stats)
+    for &i in &chosen {
+        pbvr_core::io::check_output(&series::output_name(r.output, i), &["png"])?;
+    }
+    let files: Vec<PathBuf> = series.iter().map(|s| s.1.clone()).collect();
+    // The first chosen step completes the scene (it is `first` when that is step 0).
+    let first = if chosen[0] == 0 { first } else { series::load_step(&files[chosen[0]], &spec.derived_fields)? };
+    let field = match &spec.field {
+        Some(f) => f.clone(),
+        None => defaults::default_field(&first.mesh).context("the first step has no fields")?,
+    };
+    spec.field = Some(field.clone());
+    if r.range_all {
+        let bar = crate::cmd::progress::Bar::new("reading every step's range");
+        let range = series::range_over(&files, &field, &spec.derived_fields, &|f| bar.set(f))?;
+        bar.finish();
+        spec.transfer_function.range = Some(range);
+    }
+    let cells_in_file: usize = first.report.cells_in.values().sum();
+    let (scene, taken) = spec.complete(&first.mesh, cells_in_file, r.size)?;
+    if let Some(path) = r.save_scene {
+        let text = defaults::to_json_text(&scene, &mesh_path_for(path, mesh_path));
+        pbvr_core::io::write_atomic(path, text.as_bytes())?;
+    }
+    if !taken.is_empty() && !r.json {
+        println!("defaults: {}", taken.join("; "));
+    }
+    let range = scene.transfer_function.range;
+    if !r.json {
+        let over = if r.range_all { format!("the union over all {} steps", files.len()) } else { "the scene's".into() };
+        println!("{} step(s) of {}, range [{}, {}] ({over})", chosen.len(), files.len(), range[0], range[1]);
+    }
+    let mut frame = Frame::new(crate::cmd::backend::choose(r.backend, SplatKind::Atomic)?);
+    let rest: Vec<(usize, PathBuf)> = chosen[1..].iter().map(|&i| (i, files[i].clone())).collect();
+    let mut steps = Vec::new();
+    let mut done = 0usize;
+    let outcome = pbvr_core::with_threads(r.threads, || {
+        let mut prefetch = Prefetch::new(rest, spec.derived_fields.clone());
+        // The step drawn last stays alive until the next one is drawn (caches keyed by a
+        // mesh's address: pbvr_core::series).
+        let mut _previous: Option<pbvr_core::Loaded> = None;
+        let mut current = Some((chosen[0], Ok(first)));
+        let mut t_wait = Instant::now();
+        while let Some((i, loaded)) = current.take() {
+            let loaded = loaded.map_err(|e| pbvr_core::Error::Refused(format!("{}: {e}", files[i].display())))?;
+            let wait_ms = t_wait.elapsed().as_secs_f64() * 1e3;
+            let output = series::output_name(r.output, i);
+            let value = if r.method == "raycast" {
+                let t = Instant::now();
+                let (pic, stats) = pbvr_core::raycast::render(&loaded.mesh, &scene)?;
+                pic.save_png(&output)?;
+                let mut v = serde_json::to_value(&stats).map_err(|e| pbvr_core::Error::Internal(e.to_string()))?;
+                v["frame_ms"] = json!(t.elapsed().as_secs_f64() * 1e3);
+                v["output"] = json!(output.display().to_string());
+                if !r.json {
+                    println!("{}: step {i} (t = {}), ray cast", output.display(), times[i]);
+                }
+                v
+            } else {
+                let (stats, write_ms) = render_step(&mut frame, &loaded.mesh, &scene, &output)
+                    .map_err(|e| pbvr_core::Error::Refused(format!("{e:#}")))?;
+                if !r.json {
+                    println!(
+                        "{}: step {i} (t = {}), {} particles drawn, frame {:.1} ms, waited {:.1} ms for the load",
+                        output.display(),
+                        times[i],
+                        stats.drawn,
+                        stats.frame_ms,
+                        wait_ms
+                    );
+                }
+                step_json(&stats, &output, wait_ms, write_ms, &[])
+                    .map_err(|e| pbvr_core::Error::Internal(e.to_string()))?
+            };
+            let mut v = value;
+            v["step"] = json!(i);
+            v["time"] = json!(times[i]);
+            steps.push(v);
+            done += 1;
+            _previous = Some(loaded);
+            t_wait = Instant::now();
+            current = prefetch.next();
+        }
+        Ok(())
+    });
+    if r.json {
+        println!(
+            "{}",
+            json!({"steps": steps, "range": range, "field": field, "defaults": taken, "written": done, "of": chosen.len()})
+        );
+    }
+    if let Err(e) = outcome {
+        if matches!(e, pbvr_core::Error::Cancelled) {
+            eprintln!("pbvr: interrupted: {done} of {} steps written", chosen.len());
+        }
+        return Err(e.into());
+    }
+    Ok(())
 }
 
 /// Prints the warnings of an empty or nearly empty picture on stderr.
@@ -225,7 +407,9 @@ fn mesh_path_for(scene_file: &Path, mesh: &Path) -> String {
 
 /// Runs `pbvr render`.
 pub fn run(a: Args) -> Result<()> {
-    pbvr_core::io::check_output(&a.output, &["png"])?;
+    if !pbvr_core::series::has_pattern(&a.output) {
+        pbvr_core::io::check_output(&a.output, &["png"])?;
+    }
     if let Some(s) = &a.save_scene {
         pbvr_core::io::check_output(s, &["json"])?;
     }
@@ -249,6 +433,25 @@ pub fn run(a: Args) -> Result<()> {
     let mut loaded = crate::cmd::info::load_with_bar(&mesh_path)?;
     pbvr_core::derive::apply(&mut loaded.mesh, &spec.derived_fields)?;
     let load_ms = t.elapsed().as_secs_f64() * 1e3;
+    if let Some(series) = loaded.report.series.clone().filter(|_| a.time.is_some() || a.range == "all") {
+        let backend = a.overrides.backend.as_deref().unwrap_or("cpu");
+        let request = SeriesRequest {
+            time: a.time.as_deref().unwrap_or("first"),
+            range_all: a.range == "all",
+            output: &a.output,
+            method: &a.method,
+            backend,
+            threads: a.overrides.threads,
+            json: a.json,
+            size,
+            save_scene: a.save_scene.as_deref(),
+        };
+        return render_series(spec, loaded, series, &request, &mesh_path);
+    }
+    if a.time.is_some() {
+        anyhow::bail!("--time: {} is not a series (a .pvd)", mesh_path.display());
+    }
+    pbvr_core::io::check_output(&a.output, &["png"])?;
     let cells_in_file: usize = loaded.report.cells_in.values().sum();
     let (scene, taken) = spec.complete(&loaded.mesh, cells_in_file, size)?;
     if let Some(path) = &a.save_scene {

@@ -184,7 +184,7 @@ impl SceneSpec {
 }
 
 /// `[min, max]` as a valid range: a constant field gets a small interval around its value.
-fn widen(min: f64, max: f64) -> Option<[f64; 2]> {
+pub(crate) fn widen(min: f64, max: f64) -> Option<[f64; 2]> {
     if !(min.is_finite() && max.is_finite()) {
         return None;
     }
