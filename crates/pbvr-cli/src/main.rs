@@ -59,6 +59,9 @@ enum Command {
     Info(cmd::info::Args),
     /// Render a scene file (docs/scene.md), or a bare mesh with ParaView's defaults, to a PNG.
     Render(cmd::render::Args),
+    /// A movie: an orbit of the camera and/or a `.pvd` series across the frames, as GIF, MP4
+    /// (through ffmpeg) or a folder of PNGs.
+    Movie(cmd::movie::Args),
     /// Render a built-in generated dataset (no files needed) to a PNG.
     Demo(cmd::demo::Args),
     /// Compare two PNG images: PSNR, SSIM, RMSE, mean/max error, fractions within 1 and 2 levels.
@@ -110,6 +113,7 @@ fn main() {
         Command::Gen(a) => cmd::generate::run(a),
         Command::Info(a) => cmd::info::run(a),
         Command::Render(a) => cmd::render::run(a),
+        Command::Movie(a) => cmd::movie::run(a),
         Command::Demo(a) => cmd::demo::run(a),
         Command::Compare(a) => cmd::compare::run(a),
         Command::Converge(a) => cmd::converge::run(a),

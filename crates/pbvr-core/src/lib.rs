@@ -37,6 +37,7 @@ pub mod derive;
 pub mod generate;
 pub mod io;
 pub mod limits;
+pub mod movie;
 pub mod raycast;
 pub mod scene;
 pub mod series;

@@ -13,6 +13,8 @@
 use crate::derive::DerivedFields;
 use crate::error::{Error, Result};
 use crate::io::Loaded;
+use crate::scene::{defaults, SceneSpec};
+use crate::Scene;
 use std::path::{Path, PathBuf};
 
 /// Which steps of a series to draw.
@@ -166,6 +168,71 @@ impl Iterator for Prefetch {
             Some(rx) => rx.recv().ok(),
             None => self.rest.next().map(|(i, f)| (i, load_step(&f, &self.derived))),
         }
+    }
+}
+
+/// A series ready to draw: the scene every step is drawn with (completed on the first chosen
+/// step; with `range_all` the range over every step), and the chosen steps.
+pub struct Series {
+    /// The scene of every step.
+    pub scene: Scene,
+    /// The defaults the scene took, in words.
+    pub taken: Vec<String>,
+    /// The chosen steps' indices, in order.
+    pub chosen: Vec<usize>,
+    /// Every step's (time, file).
+    pub steps: Vec<(f64, PathBuf)>,
+    /// The first chosen step, loaded.
+    first: Loaded,
+}
+
+impl Series {
+    /// Chooses `which` of `steps` (step 0 is `first`, already loaded with the spec's derived
+    /// fields), and completes `spec` on the first chosen step (`size` as `--size`); with
+    /// `range_all` the transfer function's range is the union over every step (`progress`
+    /// gets the fraction of steps read).
+    pub fn new(
+        mut spec: SceneSpec,
+        first: Loaded,
+        steps: Vec<(f64, PathBuf)>,
+        which: Steps,
+        range_all: bool,
+        size: Option<(u32, u32)>,
+        progress: &dyn Fn(f64),
+    ) -> Result<Series> {
+        let times: Vec<f64> = steps.iter().map(|s| s.0).collect();
+        let chosen = which.select(&times)?;
+        let first = if chosen[0] == 0 { first } else { load_step(&steps[chosen[0]].1, &spec.derived_fields)? };
+        let field = match &spec.field {
+            Some(f) => f.clone(),
+            None => defaults::default_field(&first.mesh)
+                .ok_or_else(|| Error::scene("field", "missing, and the first step has no fields"))?,
+        };
+        spec.field = Some(field.clone());
+        if range_all {
+            let files: Vec<PathBuf> = steps.iter().map(|s| s.1.clone()).collect();
+            spec.transfer_function.range = Some(range_over(&files, &field, &spec.derived_fields, progress)?);
+        }
+        let cells_in_file: usize = first.report.cells_in.values().sum();
+        let (scene, taken) = spec.complete(&first.mesh, cells_in_file, size)?;
+        Ok(Series { scene, taken, chosen, steps, first })
+    }
+
+    /// Calls `draw(index, step)` for every chosen step in order, the next one loading in the
+    /// background meanwhile; the step drawn last stays alive until the next is drawn (caches
+    /// keyed by a mesh's address). Stops at the first error.
+    pub fn for_each(self, mut draw: impl FnMut(usize, &Loaded) -> Result<()>) -> Result<()> {
+        let rest: Vec<(usize, PathBuf)> = self.chosen[1..].iter().map(|&i| (i, self.steps[i].1.clone())).collect();
+        let mut prefetch = Prefetch::new(rest, self.scene.derived_fields.clone());
+        let mut _previous: Option<Loaded> = None;
+        let mut current = Some((self.chosen[0], Ok(self.first)));
+        while let Some((i, loaded)) = current.take() {
+            let loaded = loaded.map_err(|e| Error::Refused(format!("{}: {e}", self.steps[i].1.display())))?;
+            draw(i, &loaded)?;
+            _previous = Some(loaded);
+            current = prefetch.next();
+        }
+        Ok(())
     }
 }
 

@@ -9,6 +9,7 @@ pub mod frames;
 pub mod generate;
 pub mod gpu;
 pub mod info;
+pub mod movie;
 #[cfg(feature = "mpi")]
 pub mod mpi;
 pub mod overrides;

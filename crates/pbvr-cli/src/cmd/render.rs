@@ -238,20 +238,19 @@ struct SeriesRequest<'a> {
 }
 
 /// `pbvr render` of a `.pvd` series (or a scene whose mesh is one) with `--time` or
-/// `--range all`: one camera and one transfer function for every chosen step (completed on
-/// the first chosen step; the range over all steps with `--range all`), each step's picture
-/// written to its name from the `-o` pattern; the next step loads while one renders, and
-/// Ctrl-C keeps the pictures written so far.
+/// `--range all` (pbvr_core::series): one camera and one transfer function for every chosen
+/// step, each step's picture written to its name from the `-o` pattern; the next step loads
+/// while one renders, and Ctrl-C keeps the pictures written so far.
 fn render_series(
-    mut spec: SceneSpec,
+    spec: SceneSpec,
     first: pbvr_core::Loaded,
-    series: Vec<(f64, PathBuf)>,
+    steps: Vec<(f64, PathBuf)>,
     r: &SeriesRequest<'_>,
     mesh_path: &Path,
 ) -> Result<()> {
-    use pbvr_core::series::{self, Prefetch, Steps};
-    let times: Vec<f64> = series.iter().map(|s| s.0).collect();
-    let chosen = Steps::parse(r.time)?.select(&times)?;
+    use pbvr_core::series::{self, Series, Steps};
+    let which = Steps::parse(r.time)?;
+    let chosen = which.select(&steps.iter().map(|s| s.0).collect::<Vec<_>>())?;
     if chosen.len() > 1 && !series::has_pattern(r.output) {
         anyhow::bail!(
             "-o {}: {} steps need a name pattern with the step number, e.g. frames/step_%04d.png",
@@ -262,22 +261,10 @@ fn render_series(
     for &i in &chosen {
         pbvr_core::io::check_output(&series::output_name(r.output, i), &["png"])?;
     }
-    let files: Vec<PathBuf> = series.iter().map(|s| s.1.clone()).collect();
-    // The first chosen step completes the scene (it is `first` when that is step 0).
-    let first = if chosen[0] == 0 { first } else { series::load_step(&files[chosen[0]], &spec.derived_fields)? };
-    let field = match &spec.field {
-        Some(f) => f.clone(),
-        None => defaults::default_field(&first.mesh).context("the first step has no fields")?,
-    };
-    spec.field = Some(field.clone());
-    if r.range_all {
-        let bar = crate::cmd::progress::Bar::new("reading every step's range");
-        let range = series::range_over(&files, &field, &spec.derived_fields, &|f| bar.set(f))?;
-        bar.finish();
-        spec.transfer_function.range = Some(range);
-    }
-    let cells_in_file: usize = first.report.cells_in.values().sum();
-    let (scene, taken) = spec.complete(&first.mesh, cells_in_file, r.size)?;
+    let bar = crate::cmd::progress::Bar::new("reading every step's range");
+    let s = Series::new(spec, first, steps, which, r.range_all, r.size, &|f| bar.set(f))?;
+    bar.finish();
+    let (scene, taken) = (s.scene.clone(), s.taken.clone());
     if let Some(path) = r.save_scene {
         let text = defaults::to_json_text(&scene, &mesh_path_for(path, mesh_path));
         pbvr_core::io::write_atomic(path, text.as_bytes())?;
@@ -286,30 +273,25 @@ fn render_series(
         println!("defaults: {}", taken.join("; "));
     }
     let range = scene.transfer_function.range;
+    let (n_chosen, n_steps) = (s.chosen.len(), s.steps.len());
+    let times: Vec<f64> = s.steps.iter().map(|x| x.0).collect();
     if !r.json {
-        let over = if r.range_all { format!("the union over all {} steps", files.len()) } else { "the scene's".into() };
-        println!("{} step(s) of {}, range [{}, {}] ({over})", chosen.len(), files.len(), range[0], range[1]);
+        let over = if r.range_all { format!("the union over all {n_steps} steps") } else { "the scene's".into() };
+        println!("{n_chosen} step(s) of {n_steps}, range [{}, {}] ({over})", range[0], range[1]);
     }
     let mut frame = Frame::new(crate::cmd::backend::choose(r.backend, SplatKind::Atomic)?);
-    let rest: Vec<(usize, PathBuf)> = chosen[1..].iter().map(|&i| (i, files[i].clone())).collect();
-    let mut steps = Vec::new();
-    let mut done = 0usize;
+    let mut json_steps = Vec::new();
+    let mut t_wait = Instant::now();
+    let internal = |e: serde_json::Error| pbvr_core::Error::Internal(e.to_string());
     let outcome = pbvr_core::with_threads(r.threads, || {
-        let mut prefetch = Prefetch::new(rest, spec.derived_fields.clone());
-        // The step drawn last stays alive until the next one is drawn (caches keyed by a
-        // mesh's address: pbvr_core::series).
-        let mut _previous: Option<pbvr_core::Loaded> = None;
-        let mut current = Some((chosen[0], Ok(first)));
-        let mut t_wait = Instant::now();
-        while let Some((i, loaded)) = current.take() {
-            let loaded = loaded.map_err(|e| pbvr_core::Error::Refused(format!("{}: {e}", files[i].display())))?;
+        s.for_each(|i, loaded| {
             let wait_ms = t_wait.elapsed().as_secs_f64() * 1e3;
             let output = series::output_name(r.output, i);
-            let value = if r.method == "raycast" {
+            let mut v = if r.method == "raycast" {
                 let t = Instant::now();
                 let (pic, stats) = pbvr_core::raycast::render(&loaded.mesh, &scene)?;
                 pic.save_png(&output)?;
-                let mut v = serde_json::to_value(&stats).map_err(|e| pbvr_core::Error::Internal(e.to_string()))?;
+                let mut v = serde_json::to_value(&stats).map_err(internal)?;
                 v["frame_ms"] = json!(t.elapsed().as_secs_f64() * 1e3);
                 v["output"] = json!(output.display().to_string());
                 if !r.json {
@@ -317,8 +299,12 @@ fn render_series(
                 }
                 v
             } else {
-                let (stats, write_ms) = render_step(&mut frame, &loaded.mesh, &scene, &output)
-                    .map_err(|e| pbvr_core::Error::Refused(format!("{e:#}")))?;
+                let (stats, write_ms) = render_step(&mut frame, &loaded.mesh, &scene, &output).map_err(|e| {
+                    match e.downcast::<pbvr_core::Error>() {
+                        Ok(e) => e,
+                        Err(e) => pbvr_core::Error::Refused(format!("{e:#}")),
+                    }
+                })?;
                 if !r.json {
                     println!(
                         "{}: step {i} (t = {}), {} particles drawn, frame {:.1} ms, waited {:.1} ms for the load",
@@ -330,28 +316,26 @@ fn render_series(
                     );
                 }
                 step_json(&stats, &output, wait_ms, write_ms, &[])
-                    .map_err(|e| pbvr_core::Error::Internal(e.to_string()))?
+                    .map_err(|e| pbvr_core::Error::Internal(format!("{e:#}")))?
             };
-            let mut v = value;
             v["step"] = json!(i);
             v["time"] = json!(times[i]);
-            steps.push(v);
-            done += 1;
-            _previous = Some(loaded);
+            json_steps.push(v);
             t_wait = Instant::now();
-            current = prefetch.next();
-        }
-        Ok(())
+            Ok(())
+        })
     });
+    let done = json_steps.len();
     if r.json {
+        let field = &scene.field;
         println!(
             "{}",
-            json!({"steps": steps, "range": range, "field": field, "defaults": taken, "written": done, "of": chosen.len()})
+            json!({"steps": json_steps, "range": range, "field": field, "defaults": taken, "written": done, "of": n_chosen})
         );
     }
     if let Err(e) = outcome {
         if matches!(e, pbvr_core::Error::Cancelled) {
-            eprintln!("pbvr: interrupted: {done} of {} steps written", chosen.len());
+            eprintln!("pbvr: interrupted: {done} of {n_chosen} steps written");
         }
         return Err(e.into());
     }
