@@ -360,6 +360,37 @@ pub fn make<B: Backend>(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::sync::atomic::AtomicBool;
+
+    /// Cancelled halfway (as Ctrl-C does), the GIF is closed with the frames done: it decodes,
+    /// with exactly as many frames as the report says were written.
+    #[test]
+    fn a_cancelled_movie_keeps_its_frames() {
+        let mesh = crate::generate::Block::with_cells(3000).unwrap().build(&["linear"]).unwrap();
+        let spec = crate::scene::SceneSpec::parse(r#"{"pbvr": {"particles": 20000}}"#, Path::new(".")).unwrap();
+        let (scene, _) = spec.complete(&mesh, mesh.tets.len(), Some((40, 30))).unwrap();
+        let dir = std::env::temp_dir().join(format!("pbvr-movie-cancel-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let out = dir.join("c.gif");
+        let cancel = AtomicBool::new(false);
+        let progress = |f: f64| {
+            if f >= 0.5 {
+                cancel.store(true, Ordering::Relaxed);
+            }
+        };
+        let control = Control { cancel: Some(&cancel), progress: Some(&progress), ..Default::default() };
+        let plan = Plan { frames: 8, orbit: 90.0, fps: 10.0 };
+        let mut frame = Frame::new(crate::backend::CpuBackend::default());
+        let r = make(&mut frame, Source::Mesh(&mesh), &scene, &plan, &out, control).unwrap();
+        assert!(r.cancelled && r.written >= 1 && r.written < 8, "{r:?}");
+        let mut d = gif::DecodeOptions::new().read_info(std::fs::File::open(&out).unwrap()).unwrap();
+        let mut n = 0;
+        while d.read_next_frame().unwrap().is_some() {
+            n += 1;
+        }
+        assert_eq!(n, r.written);
+        assert!(!part_name(&out).exists(), "the partial file was renamed into place");
+    }
 
     #[test]
     fn steps_spread_over_frames_and_formats_by_name() {

@@ -218,6 +218,12 @@ impl Series {
         Ok(Series { scene, taken, chosen, steps, first })
     }
 
+    /// The first chosen step, loaded (for a caller that draws the steps its own way, as a
+    /// movie spreading them over its frames does).
+    pub fn into_first(self) -> Loaded {
+        self.first
+    }
+
     /// Calls `draw(index, step)` for every chosen step in order, the next one loading in the
     /// background meanwhile; the step drawn last stays alive until the next is drawn (caches
     /// keyed by a mesh's address). Stops at the first error.

@@ -615,6 +615,24 @@ impl PyScene {
         self.set_block("pbvr", value)
     }
 
+    /// The `derived_fields` block as a dict (name -> expression; empty when none). Setting
+    /// it is checked by the scene parser (syntax; the names when a mesh is drawn).
+    #[getter]
+    fn derived_fields(&self, py: Python<'_>) -> PyResult<Py<PyAny>> {
+        match self.json().get("derived_fields") {
+            Some(v) => json_to_py(py, v),
+            None => Ok(pyo3::types::PyDict::new(py).into_any().unbind()),
+        }
+    }
+
+    #[setter(derived_fields)]
+    fn set_derived_fields(&mut self, value: &Bound<'_, PyAny>) -> PyResult<()> {
+        if value.is_none() || value.cast::<pyo3::types::PyDict>().is_ok_and(|d| d.is_empty()) {
+            return self.set_key("derived_fields", "null");
+        }
+        self.set_block("derived_fields", value)
+    }
+
     fn __eq__(&self, other: &PyScene) -> bool {
         self.scene == other.scene
     }
@@ -843,6 +861,160 @@ fn _render_scene(
     render_scene_of(py, m, s, method, backend, threads)
 }
 
+/// The spec of a `Scene` object, a scene file (blocks left out take the mesh's defaults),
+/// or a bare mesh or series file.
+fn spec_of(py: Python<'_>, scene: &Bound<'_, PyAny>) -> PyResult<SceneSpec> {
+    if let Ok(s) = scene.cast::<PyScene>() {
+        return SceneSpec::parse(&s.borrow().json().to_string(), Path::new(".")).map_err(err);
+    }
+    let path: PathBuf = scene.extract()?;
+    let is_scene = path.extension().is_some_and(|e| e.eq_ignore_ascii_case("json"));
+    if is_scene {
+        py.detach(|| SceneSpec::load(&path)).map_err(err)
+    } else {
+        Ok(SceneSpec::bare(&path))
+    }
+}
+
+/// _render_series(scene, output, time, range_all, ...): `pbvr render SERIES --time T
+/// [--range all] -o PATTERN` (pbvr_core::series): the paths written, in order.
+#[pyfunction]
+#[pyo3(signature = (scene, output, time="all", range_all=false, mode=None, particles=None, subpixel_level=None,
+    ensembles=None, seed=None, layers=None, size=None, depth_enhancement=None, threads=None))]
+#[allow(clippy::too_many_arguments)]
+fn _render_series(
+    py: Python<'_>,
+    scene: &Bound<'_, PyAny>,
+    output: PathBuf,
+    time: &str,
+    range_all: bool,
+    mode: Option<&str>,
+    particles: Option<u64>,
+    subpixel_level: Option<u32>,
+    ensembles: Option<u32>,
+    seed: Option<u32>,
+    layers: Option<u32>,
+    size: Option<(u32, u32)>,
+    depth_enhancement: Option<bool>,
+    threads: Option<usize>,
+) -> PyResult<Vec<PathBuf>> {
+    use pbvr_core::series::{self, Series, Steps};
+    let o = overrides(mode, particles, subpixel_level, ensembles, seed, layers, size, depth_enhancement)?;
+    let mut spec = spec_of(py, scene)?;
+    o.apply_settings(&mut spec.pbvr).map_err(err)?;
+    let size = o.checked_size().map_err(err)?;
+    let which = Steps::parse(time).map_err(err)?;
+    interruptible(py, move |cancel| {
+        let path = spec.mesh.clone().ok_or_else(|| pbvr_core::Error::scene("mesh", "missing"))?;
+        let mut first = pbvr_core::load(&path)?;
+        pbvr_core::derive::apply(&mut first.mesh, &spec.derived_fields)?;
+        let steps = first.report.series.clone().ok_or_else(|| {
+            pbvr_core::Error::Refused(format!("{}: not a series (a .pvd); use render_scene", path.display()))
+        })?;
+        let chosen = which.select(&steps.iter().map(|s| s.0).collect::<Vec<_>>())?;
+        if chosen.len() > 1 && !series::has_pattern(&output) {
+            return Err(pbvr_core::Error::Refused(format!(
+                "{}: {} steps need a name pattern with the step number, e.g. frames/step_%04d.png",
+                output.display(),
+                chosen.len()
+            )));
+        }
+        for &i in &chosen {
+            pbvr_core::io::check_output(&series::output_name(&output, i), &["png"])?;
+        }
+        let s = Series::new(spec, first, steps, which, range_all, size, &|_| {})?;
+        let scene = s.scene.clone();
+        let mut written = Vec::new();
+        pbvr_core::with_threads(threads, || {
+            let mut frame = Frame::new(CpuBackend::default());
+            let mut pic = Picture::filled(scene.camera.width, scene.camera.height, [0.0; 3]);
+            s.for_each(|i, step| {
+                let control = Control { cancel: Some(cancel), ..Default::default() };
+                frame.render_into(&step.mesh, &scene, control, &mut pic)?;
+                let out = series::output_name(&output, i);
+                pic.save_png(&out)?;
+                written.push(out);
+                Ok(())
+            })
+        })?;
+        Ok(written)
+    })
+}
+
+/// _movie(scene, output, orbit, frames, fps, ...): `pbvr movie` (pbvr_core::movie): its
+/// report as JSON text.
+#[pyfunction]
+#[pyo3(signature = (scene, output, orbit=None, frames=None, fps=12.0, range_all=false, mode=None, particles=None,
+    subpixel_level=None, ensembles=None, seed=None, layers=None, size=None, depth_enhancement=None, threads=None))]
+#[allow(clippy::too_many_arguments)]
+fn _movie(
+    py: Python<'_>,
+    scene: &Bound<'_, PyAny>,
+    output: PathBuf,
+    orbit: Option<f64>,
+    frames: Option<u32>,
+    fps: f64,
+    range_all: bool,
+    mode: Option<&str>,
+    particles: Option<u64>,
+    subpixel_level: Option<u32>,
+    ensembles: Option<u32>,
+    seed: Option<u32>,
+    layers: Option<u32>,
+    size: Option<(u32, u32)>,
+    depth_enhancement: Option<bool>,
+    threads: Option<usize>,
+) -> PyResult<String> {
+    use pbvr_core::movie::{self, Plan, Source};
+    let o = overrides(mode, particles, subpixel_level, ensembles, seed, layers, size, depth_enhancement)?;
+    let mut spec = spec_of(py, scene)?;
+    o.apply_settings(&mut spec.pbvr).map_err(err)?;
+    let size = o.checked_size().map_err(err)?;
+    movie::Format::of(&output).map_err(err)?;
+    let report = interruptible(py, move |cancel| {
+        let path = spec.mesh.clone().ok_or_else(|| pbvr_core::Error::scene("mesh", "missing"))?;
+        let mut first = pbvr_core::load(&path)?;
+        pbvr_core::derive::apply(&mut first.mesh, &spec.derived_fields)?;
+        let steps = first.report.series.clone();
+        let files: Option<Vec<PathBuf>> = steps.as_ref().map(|s| s.iter().map(|x| x.1.clone()).collect());
+        let plan = Plan {
+            frames: frames.unwrap_or(files.as_ref().map(|f| f.len() as u32).unwrap_or(36)),
+            orbit: orbit.unwrap_or(if files.is_some() { 0.0 } else { 360.0 }),
+            fps,
+        };
+        plan.check()?;
+        let (scene, first) = match &steps {
+            Some(st) => {
+                let s = pbvr_core::series::Series::new(
+                    spec,
+                    first,
+                    st.clone(),
+                    pbvr_core::series::Steps::First,
+                    range_all,
+                    size,
+                    &|_| {},
+                )?;
+                (s.scene.clone(), s.into_first())
+            }
+            None => {
+                let n = first.report.cells_in.values().sum();
+                (spec.complete(&first.mesh, n, size)?.0, first)
+            }
+        };
+        pbvr_core::with_threads(threads, || {
+            let mut frame = Frame::new(CpuBackend::default());
+            frame.reuse_paper_plan = true;
+            let control = Control { cancel: Some(cancel), ..Default::default() };
+            let source = match files {
+                Some(files) => Source::Series { first, files, derived: scene.derived_fields.clone() },
+                None => Source::Mesh(&first.mesh),
+            };
+            movie::make(&mut frame, source, &scene, &plan, &output, control)
+        })
+    })?;
+    serde_json::to_string(&report).map_err(|e| InternalError::new_err(e.to_string()))
+}
+
 /// `mesh` with the derived fields of `spec` (a copy when it lacks them: the caller's mesh is
 /// left as it was).
 fn with_derived(mesh: Arc<pbvr_core::Mesh>, spec: &SceneSpec) -> PyResult<Arc<pbvr_core::Mesh>> {
@@ -896,6 +1068,8 @@ fn _pbvr(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(read, m)?)?;
     m.add_function(wrap_pyfunction!(_render, m)?)?;
     m.add_function(wrap_pyfunction!(_render_scene, m)?)?;
+    m.add_function(wrap_pyfunction!(_render_series, m)?)?;
+    m.add_function(wrap_pyfunction!(_movie, m)?)?;
     m.add_function(wrap_pyfunction!(_compare, m)?)?;
     m.add_function(wrap_pyfunction!(default_threads, m)?)?;
     m.add("Error", py.get_type::<Error>())?;

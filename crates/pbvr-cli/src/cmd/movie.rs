@@ -7,6 +7,7 @@ use anyhow::{Context, Result};
 use pbvr_core::backend::SplatKind;
 use pbvr_core::movie::{self, Plan, Source};
 use pbvr_core::scene::{defaults, SceneSpec};
+use pbvr_core::series::{Series, Steps};
 use pbvr_core::{Control, Frame};
 use serde_json::json;
 use std::path::PathBuf;
@@ -76,19 +77,19 @@ pub fn run(a: Args) -> Result<()> {
     let load_ms = t.elapsed().as_secs_f64() * 1e3;
     let series = loaded.report.series.clone();
     let files: Option<Vec<PathBuf>> = series.as_ref().map(|s| s.iter().map(|(_, f)| f.clone()).collect());
-    if let (Some(files), "all") = (&files, a.range.as_str()) {
-        let field = match &spec.field {
-            Some(f) => f.clone(),
-            None => defaults::default_field(&loaded.mesh).context("the first step has no fields")?,
-        };
-        let bar = crate::cmd::progress::Bar::new("reading every step's range");
-        let range = pbvr_core::series::range_over(files, &field, &spec.derived_fields, &|f| bar.set(f))?;
-        bar.finish();
-        spec.field = Some(field);
-        spec.transfer_function.range = Some(range);
-    }
-    let cells_in_file: usize = loaded.report.cells_in.values().sum();
-    let (scene, taken) = spec.complete(&loaded.mesh, cells_in_file, size)?;
+    let (scene, taken, loaded) = match &series {
+        Some(steps) => {
+            let bar = crate::cmd::progress::Bar::new("reading every step's range");
+            let s = Series::new(spec, loaded, steps.clone(), Steps::First, a.range == "all", size, &|f| bar.set(f))?;
+            bar.finish();
+            (s.scene.clone(), s.taken.clone(), s.into_first())
+        }
+        None => {
+            let cells_in_file: usize = loaded.report.cells_in.values().sum();
+            let (scene, taken) = spec.complete(&loaded.mesh, cells_in_file, size)?;
+            (scene, taken, loaded)
+        }
+    };
     if let Some(path) = &a.save_scene {
         let text = defaults::to_json_text(&scene, &mesh_path.display().to_string());
         pbvr_core::io::write_atomic(path, text.as_bytes())?;
@@ -114,7 +115,7 @@ pub fn run(a: Args) -> Result<()> {
     let t = Instant::now();
     let report = pbvr_core::with_threads(a.overrides.threads, || {
         let source = match files {
-            Some(files) => Source::Series { first: loaded, files, derived: spec.derived_fields.clone() },
+            Some(files) => Source::Series { first: loaded, files, derived: scene.derived_fields.clone() },
             None => Source::Mesh(&loaded.mesh),
         };
         movie::make(&mut frame, source, &scene, &plan, &a.output, control)

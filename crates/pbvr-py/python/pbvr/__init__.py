@@ -53,11 +53,13 @@ __all__ = [
     "SceneError",
     "compare",
     "default_threads",
+    "movie",
     "from_meshio",
     "from_pyvista",
     "read",
     "render",
     "render_scene",
+    "render_series",
     "to_pyvista",
     "__version__",
 ]
@@ -161,6 +163,66 @@ def render_scene(scene, *, mesh=None, method="particles", backend="auto", thread
     if mesh is not None:
         mesh = _as_mesh(mesh)
     return _pbvr._render_scene(scene, mesh, method=method, backend=backend, threads=threads, **overrides)
+
+
+_OVERRIDES = {"mode", "particles", "subpixel_level", "ensembles", "seed", "layers", "size", "depth_enhancement"}
+
+
+def _overrides(overrides):
+    unknown = sorted(set(overrides) - _OVERRIDES)
+    if unknown:
+        raise RefusedError(f"unknown override(s) {', '.join(unknown)} (allowed: {', '.join(sorted(_OVERRIDES))})")
+    if "size" in overrides:
+        overrides["size"] = _size(overrides["size"])
+    return overrides
+
+
+def _scene_arg(scene):
+    return scene if isinstance(scene, Scene) else _os.fspath(scene)
+
+
+def render_series(scene, output, *, time="all", range="first", threads=None, **overrides):
+    """Render the steps of a ``.pvd`` series, as ``pbvr render SERIES --time TIME --range RANGE -o OUTPUT``.
+
+    ``scene`` is a :class:`Scene` or a path (a scene file whose mesh is a ``.pvd``, or the
+    ``.pvd`` itself). ``time`` is ``"all"``, ``"first"``, a step index or ``"t=VALUE"``;
+    ``range`` is ``"first"`` (the first drawn step's field range, unless the scene gives
+    one) or ``"all"`` (the union over every step). ``output`` is a PNG name with the step
+    number as ``%d`` / ``%04d`` (needed for several steps). One camera and transfer
+    function serve every step. Returns the paths written, in order.
+    """
+    if range not in ("first", "all"):
+        raise RefusedError(f"range must be 'first' or 'all', got {range!r}")
+    paths = _pbvr._render_series(
+        _scene_arg(scene), _os.fspath(output), time=str(time), range_all=range == "all", threads=threads, **_overrides(overrides)
+    )
+    return [str(p) for p in paths]
+
+
+def movie(scene, output, *, orbit=None, frames=None, fps=12.0, range="first", threads=None, **overrides):
+    """Write a movie, as ``pbvr movie``: an orbit of the camera and/or a series across the frames.
+
+    ``scene`` is a :class:`Scene` or a path (scene file, mesh, or ``.pvd`` series).
+    ``output`` ends in ``.gif``, ``.mp4`` (made by ``ffmpeg``, which must be on PATH) or
+    names a folder for ``frame_0000.png``, .... ``orbit`` is the whole sweep in degrees
+    about the view-up axis (default 360 for a mesh, 0 for a series), ``frames`` the frame
+    count (default 36, or the series' step count). Returns the report as a dict: frames,
+    written, cancelled, frame_ms, write_ms, load_wait_ms, output. Ctrl-C stops it and keeps
+    the frames done (then ``KeyboardInterrupt``).
+    """
+    if range not in ("first", "all"):
+        raise RefusedError(f"range must be 'first' or 'all', got {range!r}")
+    text = _pbvr._movie(
+        _scene_arg(scene),
+        _os.fspath(output),
+        orbit=orbit,
+        frames=frames,
+        fps=float(fps),
+        range_all=range == "all",
+        threads=threads,
+        **_overrides(overrides),
+    )
+    return _json.loads(text)
 
 
 def compare(a, b):

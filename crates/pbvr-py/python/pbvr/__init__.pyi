@@ -125,6 +125,7 @@ class Scene:
     image: dict[str, Any]
     transfer_function: dict[str, Any]
     pbvr: dict[str, Any]
+    derived_fields: dict[str, str]
     @staticmethod
     def load(path: PathLike) -> "Scene":
         """Reads a scene file."""
@@ -181,6 +182,44 @@ def render_scene(
     depth_enhancement: Optional[bool] = None,
 ) -> Image:
     """Renders a scene with pbvr render's overrides: the CLI's pixels."""
+
+def render_series(
+    scene: Union[PathLike, Scene],
+    output: PathLike,
+    *,
+    time: Union[str, int] = "all",
+    range: Literal["first", "all"] = "first",
+    threads: Optional[int] = None,
+    mode: Optional[Literal["paper", "physical"]] = None,
+    particles: Optional[int] = None,
+    subpixel_level: Optional[int] = None,
+    ensembles: Optional[int] = None,
+    seed: Optional[int] = None,
+    layers: Optional[int] = None,
+    size: Optional[Tuple[int, int]] = None,
+    depth_enhancement: Optional[bool] = None,
+) -> list[str]:
+    """Renders a .pvd series' steps (pbvr render SERIES --time --range -o PATTERN); the paths written."""
+
+def movie(
+    scene: Union[PathLike, Scene],
+    output: PathLike,
+    *,
+    orbit: Optional[float] = None,
+    frames: Optional[int] = None,
+    fps: float = 12.0,
+    range: Literal["first", "all"] = "first",
+    threads: Optional[int] = None,
+    mode: Optional[Literal["paper", "physical"]] = None,
+    particles: Optional[int] = None,
+    subpixel_level: Optional[int] = None,
+    ensembles: Optional[int] = None,
+    seed: Optional[int] = None,
+    layers: Optional[int] = None,
+    size: Optional[Tuple[int, int]] = None,
+    depth_enhancement: Optional[bool] = None,
+) -> dict[str, Any]:
+    """Writes a movie (GIF, MP4 through ffmpeg, or a folder of PNGs), as pbvr movie; its report."""
 
 def compare(
     a: Union[PathLike, Image, npt.NDArray[np.uint8]], b: Union[PathLike, Image, npt.NDArray[np.uint8]]
