@@ -609,34 +609,57 @@ pub fn evaluate(mesh: &Mesh, name: &str, text: &str, e: &Expr) -> Result<Field> 
 }
 
 /// Adds the derived fields of `derived` to `mesh` (replacing derived fields of earlier
-/// calls; one whose expression is unchanged is kept, not evaluated again). Errors name the
-/// scene key (`derived_fields.NAME`) and, for a bad expression, the character.
+/// calls; one whose expression and inputs are unchanged is kept, not evaluated again).
+/// Errors name the scene key (`derived_fields.NAME`) and, for a bad expression, the
+/// character; on an error the mesh is left as it was.
+///
+/// The fields replaced are freed only after their replacements exist, so a new field's
+/// values never take the address of the values they replace (caches keyed by a field's
+/// address, as the frame's plan is, then always see a new field).
 pub fn apply(mesh: &mut Mesh, derived: &DerivedFields) -> Result<()> {
     for (name, _) in derived {
         check_name(mesh, name)?;
     }
     let order = ordered(derived)?;
     let text_of = |n: &str| derived.iter().find(|(d, _)| d == n).map(|(_, t)| t.as_str());
-    // Drop derived fields no longer asked for, and those whose expression (or an input's) changed.
+    // The derived fields of earlier calls, out of the mesh but alive until the end.
+    let (mut old, loaded): (Vec<Field>, Vec<Field>) =
+        std::mem::take(&mut mesh.fields).into_iter().partition(|f| f.expression.is_some());
+    mesh.fields = loaded;
     let mut changed: Vec<&str> = Vec::new();
+    let mut result = Ok(());
     for (name, e) in &order {
-        let same = mesh.fields.iter().any(|f| f.name == *name && f.expression.as_deref() == text_of(name));
+        let text = text_of(name).unwrap_or_default();
         let input_changed = e.names().iter().any(|(n, _)| changed.contains(n));
-        if !same || input_changed {
-            changed.push(name);
+        let kept = old.iter().position(|f| f.name == *name && f.expression.as_deref() == Some(text));
+        match kept {
+            Some(i) if !input_changed => mesh.fields.push(old.swap_remove(i)),
+            _ => match evaluate(mesh, name, text, e) {
+                Ok(f) => {
+                    changed.push(name);
+                    mesh.fields.push(f);
+                }
+                Err(err) => {
+                    result = Err(err);
+                    break;
+                }
+            },
         }
     }
-    mesh.fields.retain(|f| match &f.expression {
-        None => true,
-        Some(t) => text_of(&f.name) == Some(t.as_str()) && !changed.contains(&f.name.as_str()),
-    });
-    for (name, e) in &order {
-        if !changed.contains(name) {
-            continue;
-        }
-        let f = evaluate(mesh, name, text_of(name).unwrap_or_default(), e)?;
-        mesh.fields.push(f);
+    if result.is_err() {
+        // Back as it was: the loaded fields and the earlier derived ones.
+        let n_loaded = mesh.fields.iter().filter(|f| f.expression.is_none()).count();
+        let mut fresh = std::mem::take(&mut mesh.fields);
+        let derived_now = fresh.split_off(n_loaded);
+        mesh.fields = fresh;
+        // Those moved back from `old` return to it; the new ones are dropped after.
+        old.extend(derived_now.into_iter().filter(|f| {
+            f.expression.as_deref().is_some_and(|t| text_of(&f.name) == Some(t)) && !changed.contains(&f.name.as_str())
+        }));
+        mesh.fields.extend(old);
+        return result;
     }
+    drop(old);
     Ok(())
 }
 

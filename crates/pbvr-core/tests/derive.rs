@@ -130,3 +130,30 @@ fn a_derived_field_renders_like_the_same_values_loaded() {
     let back = SceneSpec::parse(&text, Path::new(".")).unwrap();
     assert_eq!(back.derived_fields, scene.derived_fields);
 }
+
+#[test]
+fn a_new_expression_gets_new_values_and_an_error_changes_nothing() {
+    let mut m = rfa();
+    apply(&mut m, &d(&[("a", "temperature * 2"), ("b", "a + 1")])).unwrap();
+    let ptr = |m: &Mesh, n: &str| values(m, n).values.as_ptr() as usize;
+    let (a0, b0) = (ptr(&m, "a"), ptr(&m, "b"));
+    // Unchanged: kept as it is (not evaluated again).
+    apply(&mut m, &d(&[("a", "temperature * 2"), ("b", "a + 1")])).unwrap();
+    assert_eq!((ptr(&m, "a"), ptr(&m, "b")), (a0, b0));
+    // `a` changes, so `b` (which reads it) is evaluated again; both at new addresses.
+    apply(&mut m, &d(&[("a", "temperature * 3"), ("b", "a + 1")])).unwrap();
+    assert_ne!(ptr(&m, "a"), a0);
+    assert_ne!(ptr(&m, "b"), b0);
+    let t = values(&m, "temperature").values.clone();
+    assert!(values(&m, "b").values.iter().zip(&t).all(|(&b, &t)| b == ((t as f64 * 3.0) as f32 as f64 + 1.0) as f32));
+    // A failing call leaves the fields as they were.
+    let before: Vec<(String, Option<String>, Vec<f32>)> =
+        m.fields.iter().map(|f| (f.name.clone(), f.expression.clone(), f.values.clone())).collect();
+    assert!(apply(&mut m, &d(&[("a", "temperature * 4"), ("b", "a + nope")])).is_err());
+    let mut after: Vec<(String, Option<String>, Vec<f32>)> =
+        m.fields.iter().map(|f| (f.name.clone(), f.expression.clone(), f.values.clone())).collect();
+    let mut before = before;
+    before.sort_by(|x, y| x.0.cmp(&y.0));
+    after.sort_by(|x, y| x.0.cmp(&y.0));
+    assert!(before == after, "the fields changed on an error");
+}

@@ -158,6 +158,8 @@ pub struct ViewerApp {
     scene_path: String,
     /// Narrows the colour-map list to names containing it.
     preset_filter: String,
+    /// The derived-field editor's text, `NAME = EXPRESSION`.
+    derive_text: String,
     status: String,
     /// Set when the window's screenshot at the end of a script is written.
     window_shot: Option<Arc<std::sync::atomic::AtomicBool>>,
@@ -407,6 +409,7 @@ impl ViewerApp {
             screenshot_path: "pbvr-screenshot.png".into(),
             scene_path: "pbvr-scene.json".into(),
             preset_filter: String::new(),
+            derive_text: String::new(),
             status: String::new(),
             failure,
             window_shot: None,
@@ -841,6 +844,42 @@ impl ViewerApp {
         };
     }
 
+    /// Adds (or replaces) the derived field typed in the editor and draws it; an error (with
+    /// the character at fault) goes to the status line and changes nothing.
+    fn add_derived_field(&mut self) -> bool {
+        let parsed = pbvr_core::derive::parse_assignment(&self.derive_text);
+        let (name, text) = match parsed {
+            Ok(p) => p,
+            Err(e) => {
+                self.status = format!("{e}");
+                return false;
+            }
+        };
+        let mut list = self.session.scene.derived_fields.clone();
+        list.retain(|(n, _)| n != &name);
+        list.push((name.clone(), text));
+        if let Err(e) = self.session.set_derived_fields(list) {
+            self.status = format!("{e:#}");
+            return false;
+        }
+        let Ok(f) = self.session.mesh().field(&name) else { return false };
+        let (lo, hi) = (f.min, f.max);
+        if !(lo.is_finite() && hi.is_finite()) {
+            self.status = format!("derived field '{name}' has no finite values");
+            return true;
+        }
+        let range = if hi > lo { [lo, hi] } else { [lo, lo + lo.abs().max(1.0) * 1e-6] };
+        let tf = self.session.scene.transfer_function.clone();
+        let old = self.session.scene.field.clone();
+        self.session.scene.field = name.clone();
+        if !self.set_tf(rescaled(&tf, range), false) {
+            self.session.scene.field = old;
+        }
+        self.histogram_key = (usize::MAX, String::new());
+        self.status = format!("derived field '{name}' added");
+        true
+    }
+
     fn show_volume(&mut self, i: usize) -> bool {
         match self.session.show_volume(i) {
             Ok(()) => true,
@@ -878,6 +917,22 @@ impl ViewerApp {
                 }
                 Err(e) => self.status = format!("{e}"),
             }
+        }
+        // A derived field by expression (docs/scene.md): added to every volume, then drawn.
+        let mut add = false;
+        ui.horizontal(|ui| {
+            let l = ui.label("derive");
+            let edit = ui
+                .add(
+                    egui::TextEdit::singleline(&mut self.derive_text)
+                        .hint_text("speed = sqrt(u^2 + v^2)")
+                        .desired_width(170.0),
+                )
+                .labelled_by(l.id);
+            add = ui.button("add").clicked() || (edit.lost_focus() && ui.input(|i| i.key_pressed(egui::Key::Enter)));
+        });
+        if add && !self.derive_text.trim().is_empty() {
+            return self.add_derived_field();
         }
         // Colour map preset: a colour-only edit.
         let mut preset = String::new();

@@ -232,6 +232,29 @@ impl Session {
         Ok(())
     }
 
+    /// Replaces the scene's derived fields by `derived` on every volume (docs/scene.md); the
+    /// picture restarts. On an error (a bad expression, a missing name) nothing changes.
+    pub fn set_derived_fields(&mut self, derived: pbvr_core::derive::DerivedFields) -> Result<()> {
+        let old = self.scene.derived_fields.clone();
+        for i in 0..self.volumes.len() {
+            if let Err(e) = derive_volume(&mut self.volumes[i], &derived) {
+                for v in &mut self.volumes[..i] {
+                    derive_volume(v, &old)?;
+                }
+                return Err(e).with_context(|| format!("volume {i}"));
+            }
+        }
+        if let Err(e) = self.volumes[self.current].mesh.field(&self.scene.field) {
+            for v in &mut self.volumes {
+                derive_volume(v, &old)?;
+            }
+            return Err(e).context("the field drawn");
+        }
+        self.scene.derived_fields = derived;
+        self.dirty = true;
+        Ok(())
+    }
+
     /// Shows volume `i` (its field must exist); the picture restarts.
     pub fn show_volume(&mut self, i: usize) -> Result<()> {
         let Some(v) = self.volumes.get(i) else { bail!("no volume {i} (have {})", self.volumes.len()) };

@@ -167,3 +167,31 @@ fn volumes_switch_to_their_own_picture() {
     assert!(pics[0] == pics[3], "back to the first member: its picture again");
     assert!(s.show_volume(3).is_err(), "no fourth member");
 }
+
+/// A derived field typed in the viewer: added to the volume, drawn, saved in the scene (which
+/// renders the shown picture with pbvr_core, deriving the field itself); a bad expression
+/// changes nothing and says where it is wrong.
+#[test]
+fn a_derived_field_is_drawn_and_saved() {
+    let mut s = session(1e3);
+    let bad = s.set_derived_fields(vec![("q".into(), "temperature * ".into())]).unwrap_err();
+    assert!(format!("{bad:#}").contains("derived_fields.q': at character 15"), "{bad:#}");
+    assert!(s.scene.derived_fields.is_empty() && s.mesh().fields.iter().all(|f| f.name != "q"));
+    s.set_derived_fields(vec![("cool".into(), "137 - temperature".into())]).unwrap();
+    let f = s.mesh().field("cool").unwrap();
+    assert_eq!(f.expression.as_deref(), Some("137 - temperature"));
+    s.scene.field = "cool".into();
+    s.step(true).unwrap();
+    let shown = s.picture().clone();
+    assert!(shown.pixels.iter().any(|p| p.iter().any(|c| *c > 0.02)), "the picture is empty");
+    let text = s.scene_text().unwrap();
+    let spec = pbvr_core::scene::SceneSpec::parse(&text, Path::new(".")).unwrap();
+    assert_eq!(spec.derived_fields, vec![("cool".to_string(), "137 - temperature".to_string())]);
+    let mut mesh = pbvr_core::load(s.rest_scene().mesh_path().unwrap()).unwrap().mesh;
+    pbvr_core::derive::apply(&mut mesh, &spec.derived_fields).unwrap();
+    let (scene, _) = spec.complete(&mesh, mesh.tets.len(), None).unwrap();
+    let mut one = scene.clone();
+    one.pbvr.ensembles = 1;
+    let (pic, _) = pbvr_core::render(&mesh, &one, &Default::default()).unwrap();
+    assert!(rms(&pic, &shown) < 1e-6, "the saved scene does not render the shown picture: rms {}", rms(&pic, &shown));
+}
