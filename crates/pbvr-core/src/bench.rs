@@ -122,6 +122,7 @@ pub fn roofline(r: &Prepared, kind: SplatKind, drawn: u64, ensembles: u32) -> cr
     let sampler = Sampler {
         mesh: r.mesh,
         scalars: r.scalars,
+        color_scalars: r.color_scalars,
         view: &r.view,
         weight: r.weight,
         seed: r.seed,

@@ -79,9 +79,32 @@ pub fn scene_visible_volume(mesh: &Mesh, scene: &Scene) -> Result<f64> {
     if p.effective_mode() != Mode::Paper {
         return Ok(0.0);
     }
-    let field = mesh.field(&scaled.field)?;
+    let field = mesh.field(scaled.opacity_field())?;
     let scalars = Scalars::of(&field, p.nonfinite_transparent)?;
     Ok(crate::prepare::visible_volume_sum(mesh, scalars, &scaled.transfer_function, p.skip_threshold))
+}
+
+/// Field `name` of `mesh`: borrowed, or (a magnitude, a component) derived once into `slot`
+/// and kept there for the mesh `mesh_id`.
+fn kept_field<'m>(
+    slot: &'m mut Option<((usize, usize), Field)>,
+    mesh: &'m Mesh,
+    mesh_id: (usize, usize),
+    name: &str,
+) -> Result<&'m Field> {
+    match mesh.field(name)? {
+        Cow::Borrowed(f) => Ok(f),
+        Cow::Owned(f) => {
+            let fresh = !matches!(slot, Some((id, d)) if *id == mesh_id && d.name == f.name);
+            if fresh {
+                *slot = Some((mesh_id, f));
+            }
+            match slot {
+                Some((_, d)) => Ok(d),
+                None => Err(Error::Internal("derived field not kept".into())),
+            }
+        }
+    }
 }
 
 /// A reusable frame on backend `B` (the CPU by default).
@@ -90,8 +113,10 @@ pub struct Frame<B: Backend = CpuBackend> {
     cache: Option<PlanCache>,
     cache_ms: f64,
     tables: Option<Tables>,
-    /// A derived field (magnitude, component) kept with the mesh identity it came from.
+    /// A derived field (magnitude, component) kept with the mesh identity it came from: the
+    /// opacity field's, and the colour field's when it is another.
     derived: Option<((usize, usize), Field)>,
+    derived_color: Option<((usize, usize), Field)>,
     /// Paper mode: draw every view from the cached view-independent plan (no per-view cell work;
     /// off-screen cells are sampled too and their particles dropped at the splat, so the
     /// picture is the same bit for bit, and `cells_culled` is 0). Off (cull per view) by default;
@@ -112,6 +137,7 @@ impl<B: Backend> Frame<B> {
             cache_ms: 0.0,
             tables: None,
             derived: None,
+            derived_color: None,
             reuse_paper_plan: false,
             last: None,
             visible_volume: None,
@@ -356,22 +382,18 @@ impl<B: Backend> Frame<B> {
         let mode = p.effective_mode();
         let tf = &s.transfer_function;
 
-        // The field: borrowed from the mesh, or derived once and kept.
+        // The fields: borrowed from the mesh, or derived once and kept.
         let mesh_id = (mesh.tets.as_ptr() as usize, mesh.tets.len());
-        let field: &Field = match mesh.field(&s.field)? {
-            Cow::Borrowed(f) => f,
-            Cow::Owned(f) => {
-                let fresh = !matches!(&self.derived, Some((id, d)) if *id == mesh_id && d.name == f.name);
-                if fresh {
-                    self.derived = Some((mesh_id, f));
-                }
-                match &self.derived {
-                    Some((_, d)) => d,
-                    None => return Err(Error::Internal("derived field not kept".into())),
-                }
+        let (opacity_name, color_name) = (s.opacity_field(), s.color_field());
+        let field = kept_field(&mut self.derived, mesh, mesh_id, opacity_name)?;
+        let scalars = Scalars::of(field, p.nonfinite_transparent)?;
+        let color_scalars = match color_name == opacity_name {
+            true => None,
+            false => {
+                let c = kept_field(&mut self.derived_color, mesh, mesh_id, color_name)?;
+                Some(Scalars::of(c, p.nonfinite_transparent)?)
             }
         };
-        let scalars = Scalars::of(field, p.nonfinite_transparent)?;
         let particles = paper_particles(s, mode)?;
 
         // The view-independent plan, rebuilt only when its inputs changed.
@@ -436,6 +458,7 @@ impl<B: Backend> Frame<B> {
             plan,
             cache,
             scalars,
+            color_scalars,
             weight: &tables.weight,
             colors: &tables.colors,
             background: s.background.map(|c| c as f32),

@@ -217,7 +217,7 @@ pub enum Source<'a> {
     /// step with these derived fields.
     Series {
         /// Step 0, loaded.
-        first: Loaded,
+        first: Box<Loaded>,
         /// Every step's file, in order.
         files: Vec<PathBuf>,
         /// The scene's derived fields (applied to each step as it loads).
@@ -277,7 +277,7 @@ pub fn make<B: Backend>(
             order.dedup();
             let later: Vec<(usize, PathBuf)> =
                 order.iter().filter(|&&s| s != 0).map(|&s| (s, files[s].clone())).collect();
-            let first = if order[0] == 0 { Some(first) } else { None };
+            let first = if order[0] == 0 { Some(*first) } else { None };
             (None, Some((Prefetch::new(later, derived), first, files.len())))
         }
     };

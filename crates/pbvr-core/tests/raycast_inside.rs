@@ -67,6 +67,8 @@ fn scene(camera: Camera, pbvr: PbvrSettings) -> Scene {
         transfer_function: tf(),
         pbvr,
         derived_fields: Vec::new(),
+        color_field: None,
+        opacity_field: None,
     }
 }
 

@@ -145,6 +145,8 @@ fn block_scene(projection: Projection, mode: Mode) -> (Mesh, Scene) {
         transfer_function: tf,
         pbvr,
         derived_fields: Vec::new(),
+        color_field: None,
+        opacity_field: None,
     };
     (mesh, scene)
 }

@@ -47,6 +47,10 @@ pub struct CellConsts {
     pub position: Linear<[f32; 4]>,
     /// The plan's acceptance factor k of the cell.
     pub k: f32,
+    /// The colour field over the cell when it is not the scalar (a scene's `color_field`): a
+    /// drawn particle then carries it instead of the scalar (which still decides the
+    /// acceptance). `None`: the scalar colours too.
+    pub color: Option<Linear<f32>>,
 }
 
 /// What became of a candidate.
@@ -134,7 +138,7 @@ pub fn candidate_unless<const EARLY: bool>(
         }
     }
     match subpixel_index(x, y, f.width, f.height) {
-        Some(index) => Outcome::Drawn { index, depth: z, scalar: s },
+        Some(index) => Outcome::Drawn { index, depth: z, scalar: cell.color.as_ref().map_or(s, |c| c.at(b)) },
         None => Outcome::OffScreen,
     }
 }
@@ -205,7 +209,8 @@ pub struct Lanes {
     pub hidden: u32,
     /// Accepted, on screen or off ([`Outcome::OffScreen`] or [`Outcome::Drawn`]).
     pub accepted: u32,
-    /// Accepted and on screen ([`Outcome::Drawn`]): `index`, `depth` and `scalar` hold it.
+    /// Accepted and on screen ([`Outcome::Drawn`]): `index`, `depth` and `scalar` hold it
+    /// (`scalar` the colour field's value where the cell has one).
     pub drawn: u32,
     /// Row-major subpixel index per lane.
     pub index: [u32; LANES],
@@ -270,6 +275,13 @@ pub fn candidates_unless<const EARLY: bool>(
     }
     out.accepted = accepted & near & !out.hidden;
     out.drawn = out.accepted & on;
+    if let Some(c) = &cell.color {
+        for (l, (s, b)) in out.scalar.iter_mut().zip(b).enumerate() {
+            if out.drawn >> l & 1 == 1 {
+                *s = c.at(b);
+            }
+        }
+    }
     out
 }
 
@@ -286,7 +298,7 @@ mod tests {
             [(w(4 * v + 1) * 140.0 - 20.0) * z, (w(4 * v + 2) * 100.0 - 10.0) * z, z, z]
         });
         let s = [0u32, 1, 2, 3].map(|v| w(40 + v));
-        CellConsts { cell: 5, scalar: Linear::<f32>::new(s), position: Linear::<[f32; 4]>::new(h), k: 0.8 }
+        CellConsts { cell: 5, scalar: Linear::<f32>::new(s), position: Linear::<[f32; 4]>::new(h), k: 0.8, color: None }
     }
 
     #[test]
@@ -324,6 +336,48 @@ mod tests {
                 }
             }
             assert!(seen.iter().all(|&n| n > 50), "{density:?}: every case occurs {seen:?}");
+        }
+    }
+
+    /// A separate colour field changes only what a drawn particle carries: the same candidates
+    /// are drawn where they were, carrying the colour field at their position (one by one and
+    /// in blocks alike).
+    #[test]
+    fn a_colour_field_changes_only_the_carried_scalar() {
+        let p = Perspective { cx: 50.0, cy: 40.0, c: 1e-3 };
+        for density in [Density::Paper, Density::Orthographic, Density::Perspective(p)] {
+            let f = FrameConsts { seed: 2, ensemble: 1, width: 100, height: 80, z_near: 0.5, density };
+            let mut drawn = 0;
+            for seed in 0..4 {
+                let g = cell(seed);
+                let colour = [3.0f32, -1.0, 0.5, 7.0];
+                let c = CellConsts { color: Some(Linear::<f32>::new(colour)), ..g };
+                let weight = |s: f32| s.clamp(0.0, 1.0);
+                for j0 in (0..2000).step_by(LANES) {
+                    let lanes = candidates_unless::<false>(&f, &c, j0, weight, |_, _| false);
+                    for l in 0..LANES {
+                        let j = j0 + l as u32;
+                        let (plain, coloured) = (candidate(&f, &g, j, weight), candidate(&f, &c, j, weight));
+                        match (plain, coloured) {
+                            (Outcome::Drawn { index, depth, .. }, Outcome::Drawn { index: i2, depth: d2, scalar }) => {
+                                assert_eq!((index, depth), (i2, d2));
+                                // The colour at the particle's weights, by the same interpolation.
+                                let r = particle_words(f.seed, g.cell, f.ensemble, j);
+                                let b = fold(unit(r[0]), unit(r[1]), unit(r[2]));
+                                assert_eq!(scalar, Linear::<f32>::new(colour).at(b));
+                                assert_eq!(lanes.scalar[l], scalar);
+                                assert!(lanes.drawn >> l & 1 == 1);
+                                drawn += 1;
+                            }
+                            (a, b) => {
+                                assert_eq!(a, b, "{density:?} j {j}");
+                                assert!(lanes.drawn >> l & 1 == 0);
+                            }
+                        }
+                    }
+                }
+            }
+            assert!(drawn > 100, "{density:?}: {drawn} drawn");
         }
     }
 

@@ -129,6 +129,7 @@ fn whole_candidates() {
             scalar: Linear::<f32>::new(arr(&c["scalars"], num)),
             position: Linear::<[f32; 4]>::new(std::array::from_fn(|k| arr(&c["homogeneous"][k], num))),
             k: num(&c["k"]),
+            color: None,
         })
         .collect();
     let mut seen = [0usize; 3];

@@ -1006,7 +1006,7 @@ fn _movie(
             frame.reuse_paper_plan = true;
             let control = Control { cancel: Some(cancel), ..Default::default() };
             let source = match files {
-                Some(files) => Source::Series { first, files, derived: scene.derived_fields.clone() },
+                Some(files) => Source::Series { first: Box::new(first), files, derived: scene.derived_fields.clone() },
                 None => Source::Mesh(&first.mesh),
             };
             movie::make(&mut frame, source, &scene, &plan, &output, control)

@@ -115,7 +115,7 @@ pub fn run(a: Args) -> Result<()> {
     let t = Instant::now();
     let report = pbvr_core::with_threads(a.overrides.threads, || {
         let source = match files {
-            Some(files) => Source::Series { first: loaded, files, derived: scene.derived_fields.clone() },
+            Some(files) => Source::Series { first: Box::new(loaded), files, derived: scene.derived_fields.clone() },
             None => Source::Mesh(&loaded.mesh),
         };
         movie::make(&mut frame, source, &scene, &plan, &a.output, control)

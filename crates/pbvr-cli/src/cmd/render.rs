@@ -344,7 +344,7 @@ fn render_series(
 
 /// Prints the warnings of an empty or nearly empty picture on stderr.
 fn warn_if_empty(mesh: &Mesh, scene: &Scene, pic: &pbvr_core::Picture, cells: Option<CellCounts>) {
-    let Ok(f) = mesh.field(&scene.field) else { return };
+    let Ok(f) = mesh.field(scene.opacity_field()) else { return };
     for w in diagnose::empty_picture(mesh, scene, [f.min, f.max], pic, cells) {
         eprintln!("pbvr: warning: {w}");
     }

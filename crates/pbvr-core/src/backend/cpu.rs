@@ -475,6 +475,7 @@ impl CpuBackend {
         let sampler = Sampler {
             mesh,
             scalars: frame.scalars,
+            color_scalars: frame.color_scalars,
             view: &frame.view,
             weight: frame.weight,
             seed: frame.seed,
@@ -490,7 +491,9 @@ impl CpuBackend {
         // Paper mode, cached plan: place the kept particles, recording them first if need be.
         let plan = frame.host_plan()?;
         let id = (plan.id, frame.seed, ensemble);
-        let paper = self.keep && kept.is_some() && plan.mode == crate::scene::Mode::Paper;
+        // (Not with a separate colour field: kept particles carry the scalar that decided them.)
+        let paper =
+            self.keep && kept.is_some() && plan.mode == crate::scene::Mode::Paper && frame.color_scalars.is_none();
         if paper && !self.kept.iter().any(|k| k.0 == id) && !self.declined.contains(&id) {
             self.kept.retain(|k| k.0 .0 == plan.id);
             self.declined.retain(|k| k.0 == plan.id);

@@ -67,8 +67,11 @@ pub struct Prepared<'a> {
     pub plan: Option<Cow<'a, Plan>>,
     /// The view-independent plan cache the plan comes from.
     pub cache: &'a PlanCache,
-    /// Scalar source.
+    /// Scalar source: the opacity field (Eq. 1, the opacity bounds, the acceptance).
     pub scalars: Scalars<'a>,
+    /// The colour field when the scene colours by another field than `scalars`
+    /// (`color_field`): the particles carry it into the key. `None`: `scalars` colour too.
+    pub color_scalars: Option<Scalars<'a>>,
     /// Paper: opacity a(s); physical: extinction τ(s).
     pub weight: &'a Lut<1>,
     /// Colour table.

@@ -115,6 +115,65 @@ impl Table {
     }
 }
 
+impl Table {
+    /// Colour and opacity at scalar `s` (linear between breakpoints, clamped outside).
+    #[inline]
+    pub fn eval(&self, s: f64) -> ([f64; 3], f64) {
+        self.eval_at(self.xs.partition_point(|&x| x <= s), s)
+    }
+
+    /// [`Table::segment`] for a scene coloured by another field than its opacity: along the
+    /// segment the colour field goes linearly from `c0` to `c1` and the opacity field from
+    /// `s0` to `s1`. The segment is split wherever either meets a breakpoint (`splits` is
+    /// scratch), so colour and opacity are linear on every piece and each piece is
+    /// integrated as in [`Table::segment`]. Returns the number of pieces.
+    #[allow(clippy::too_many_arguments)]
+    pub fn segment2(
+        &self,
+        c0: f64,
+        c1: f64,
+        s0: f64,
+        s1: f64,
+        len: f64,
+        acc: &mut Accum,
+        splits: &mut Vec<f64>,
+    ) -> usize {
+        if !(len > 0.0) {
+            return 0;
+        }
+        splits.clear();
+        splits.push(0.0);
+        for (a, b) in [(c0, c1), (s0, s1)] {
+            let (lo, hi) = if a < b { (a, b) } else { (b, a) };
+            if hi > lo {
+                let from = self.xs.partition_point(|&x| x <= lo);
+                for &x in self.xs[from..].iter().take_while(|&&x| x < hi) {
+                    splits.push(((x - a) / (b - a) * len).clamp(0.0, len));
+                }
+            }
+        }
+        splits.push(len);
+        splits.sort_by(f64::total_cmp);
+        let at = |x: f64| {
+            let f = x / len;
+            (self.eval(c0 + (c1 - c0) * f).0, self.eval(s0 + (s1 - s0) * f).1)
+        };
+        let mut pieces = 0;
+        let mut prev = (0.0, at(0.0));
+        for &x in splits[1..].iter() {
+            if x > prev.0 {
+                let next = at(x);
+                if prev.1 .1 > 0.0 || next.1 > 0.0 {
+                    composite(acc, piece(x - prev.0, prev.1 .0, prev.1 .1, next.0, next.1, self.unit));
+                }
+                pieces += 1;
+                prev = (x, next);
+            }
+        }
+        pieces
+    }
+}
+
 #[inline]
 fn composite(acc: &mut Accum, (e, t): ([f64; 3], f64)) {
     for k in 0..3 {

@@ -157,18 +157,25 @@ pub fn render_with(
     progress: &(dyn Fn(f64) + Sync),
 ) -> Result<(Picture, RaycastStats)> {
     let t0 = Instant::now();
-    let field = mesh.field(&scene.field)?;
-    if field.components != 1 {
-        return Err(Error::Refused(format!(
-            "field '{}' has {} components; name a scalar (e.g. '{}_magnitude')",
-            field.name, field.components, field.name
-        )));
-    }
-    if field.nonfinite > 0 && !scene.pbvr.nonfinite_transparent {
-        return Err(Error::Refused(format!(
-            "field '{}' has {} non-finite values (set pbvr.nonfinite_transparent to draw those cells transparent)",
-            field.name, field.nonfinite
-        )));
+    let field = mesh.field(scene.opacity_field())?;
+    // The colour field, when it is another (`color_field`): colour from it, opacity from `field`.
+    let color = match scene.color_field() == scene.opacity_field() {
+        true => None,
+        false => Some(mesh.field(scene.color_field())?),
+    };
+    for f in std::iter::once(&field).chain(color.as_ref()) {
+        if f.components != 1 {
+            return Err(Error::Refused(format!(
+                "field '{}' has {} components; name a scalar (e.g. '{}_magnitude')",
+                f.name, f.components, f.name
+            )));
+        }
+        if f.nonfinite > 0 && !scene.pbvr.nonfinite_transparent {
+            return Err(Error::Refused(format!(
+                "field '{}' has {} non-finite values (set pbvr.nonfinite_transparent to draw those cells transparent)",
+                f.name, f.nonfinite
+            )));
+        }
     }
     let cam = scene.camera;
     let mut stats = RaycastStats { width: cam.width, height: cam.height, ..Default::default() };
@@ -205,17 +212,21 @@ pub fn render_with(
     stats.nonmanifold_faces = topo.nonmanifold;
     stats.bvh_nodes = bvh.node_count();
 
-    // Tetrahedra drawn transparent (a non-finite value at a vertex or in the cell).
-    let transparent: Vec<bool> = if field.nonfinite > 0 {
-        match field.location {
+    // Tetrahedra drawn transparent (a non-finite value at a vertex or in the cell, of either field).
+    let bad = |f: &crate::mesh::Field| -> Vec<bool> {
+        match f.location {
             Location::Point => {
-                mesh.tets.par_iter().map(|t| t.iter().any(|&v| !field.values[v as usize].is_finite())).collect()
+                mesh.tets.par_iter().map(|t| t.iter().any(|&v| !f.values[v as usize].is_finite())).collect()
             }
-            Location::Cell => field.values.par_iter().map(|v| !v.is_finite()).collect(),
+            Location::Cell => f.values.par_iter().map(|v| !v.is_finite()).collect(),
         }
-    } else {
-        Vec::new()
     };
+    let mut transparent: Vec<bool> = if field.nonfinite > 0 { bad(&field) } else { Vec::new() };
+    if let Some(c) = color.as_ref().filter(|c| c.nonfinite > 0) {
+        let b = bad(c);
+        transparent =
+            if transparent.is_empty() { b } else { transparent.iter().zip(&b).map(|(x, y)| *x || *y).collect() };
+    }
     // Where the rays start (module `start`).
     let start = if active.is_some() {
         Start::Boundary
@@ -245,6 +256,7 @@ pub fn render_with(
         mesh,
         values: &field.values,
         cell: field.location == Location::Cell,
+        colors: color.as_ref().map(|c| (&c.values[..], c.location == Location::Cell)),
         transparent: &transparent,
         topo: &topo,
         bvh: &bvh,
@@ -298,12 +310,16 @@ struct Scratch {
     entered: Vec<u32>,
     /// Tetrahedra left by a fallback exit in the current walk (revisit check).
     fell: Vec<u32>,
+    /// Where a segment splits at breakpoints of two fields (separate colour field).
+    splits: Vec<f64>,
 }
 
 struct Tracer<'a> {
     mesh: &'a Mesh,
     values: &'a [f32],
     cell: bool,
+    /// The colour field's values and whether they are cell data, when it is not `values`.
+    colors: Option<(&'a [f32], bool)>,
     transparent: &'a [bool],
     topo: &'a Topology,
     bvh: &'a bvh::Bvh,
@@ -328,14 +344,19 @@ impl Tracer<'_> {
         DVec3::from(self.mesh.point(v)) - o
     }
 
-    /// Scalar at a point of tetrahedron `t` with the given vertex weights.
+    /// (Opacity scalar, colour scalar) at a point of tetrahedron `t` with the given vertex
+    /// weights (the two are one when the scene colours by its field).
     #[inline]
-    fn scalar(&self, t: usize, verts: [u32; 3], l: [f64; 3]) -> f64 {
-        if self.cell {
-            self.values[t] as f64
-        } else {
-            (0..3).map(|k| l[k] * self.values[verts[k] as usize] as f64).sum()
-        }
+    fn scalar(&self, t: usize, verts: [u32; 3], l: [f64; 3]) -> (f64, f64) {
+        let at = |values: &[f32], cell: bool| -> f64 {
+            if cell {
+                values[t] as f64
+            } else {
+                (0..3).map(|k| l[k] * values[verts[k] as usize] as f64).sum()
+            }
+        };
+        let s = at(self.values, self.cell);
+        (s, self.colors.map_or(s, |(c, cell)| at(c, cell)))
     }
 
     fn trace(&self, o: DVec3, d: DVec3, sc: &mut Scratch, st: &mut RaycastStats) -> Accum {
@@ -358,12 +379,17 @@ impl Tracer<'_> {
                 hit = true;
                 let t = c.tet as usize;
                 let v = self.mesh.tets[t];
-                let s0 = if self.cell {
-                    self.values[t] as f64
-                } else {
-                    (0..4).map(|k| c.lambda[k] * self.values[v[k] as usize] as f64).sum()
+                let at = |values: &[f32], cell: bool| -> f64 {
+                    if cell {
+                        values[t] as f64
+                    } else {
+                        (0..4).map(|k| c.lambda[k] * values[v[k] as usize] as f64).sum()
+                    }
                 };
-                match self.walk(o, d, (t, NO_FACE, 0.0, s0), &mut steps, &mut acc, &mut sc.fell, st) {
+                let s0 = at(self.values, self.cell);
+                let s0 = (s0, self.colors.map_or(s0, |(cv, cell)| at(cv, cell)));
+                let start = (t, NO_FACE, 0.0, s0);
+                match self.walk(o, d, start, &mut steps, &mut acc, &mut sc.fell, &mut sc.splits, st) {
                     Some(t_exit) => t_done = t_exit,
                     None => {
                         st.steps += steps as u64;
@@ -379,7 +405,7 @@ impl Tracer<'_> {
                 st.rays_hit += 1;
             }
             let start = ((face >> 2) as usize, (face & 3) as usize, t_hit, s_hit);
-            match self.walk(o, d, start, &mut steps, &mut acc, &mut sc.fell, st) {
+            match self.walk(o, d, start, &mut steps, &mut acc, &mut sc.fell, &mut sc.splits, st) {
                 Some(t_exit) => t_done = t_exit,
                 None => break,
             }
@@ -394,7 +420,7 @@ impl Tracer<'_> {
     /// coincident with the one just left (a seam with duplicated points) is
     /// entered at the exit t, which rounding may put a few ulps before it.
     #[inline(never)]
-    fn next_entry(&self, o: DVec3, d: DVec3, t_min: f64, sc: &mut Scratch) -> Option<(f64, u32, f64)> {
+    fn next_entry(&self, o: DVec3, d: DVec3, t_min: f64, sc: &mut Scratch) -> Option<(f64, u32, (f64, f64))> {
         let entered = &sc.entered;
         let t_lo = t_min - REENTRY_SLACK * t_min.abs();
         // Entries behind the origin count only for rays walked from behind the eye.
@@ -440,10 +466,11 @@ impl Tracer<'_> {
         &self,
         o: DVec3,
         d: DVec3,
-        (mut tet, mut k_in, mut t_in, mut s_in): (usize, usize, f64, f64),
+        (mut tet, mut k_in, mut t_in, mut s_in): (usize, usize, f64, (f64, f64)),
         steps: &mut usize,
         acc: &mut Accum,
         fell: &mut Vec<u32>,
+        splits: &mut Vec<f64>,
         st: &mut RaycastStats,
     ) -> Option<f64> {
         st.entries += (k_in != NO_FACE) as u64;
@@ -506,14 +533,23 @@ impl Tracer<'_> {
             if t_out <= 0.0 {
                 st.steps_behind += 1;
             } else if self.transparent.is_empty() || !self.transparent[tet] {
-                let mut s0 = if self.cell { s_out } else { s_in };
+                let mut s0 = if self.cell { s_out.0 } else { s_in.0 };
+                let mut c0 = match self.colors {
+                    Some((_, true)) => s_out.1,
+                    _ => s_in.1,
+                };
                 if t_in < 0.0 {
-                    // The image plane cuts this segment: composite from t = 0 (the scalar is
+                    // The image plane cuts this segment: composite from t = 0 (the scalars are
                     // linear along it).
-                    s0 += (s_out - s0) * (-t_in / (t_out - t_in));
+                    let f = -t_in / (t_out - t_in);
+                    s0 += (s_out.0 - s0) * f;
+                    c0 += (s_out.1 - c0) * f;
                     t_in = 0.0;
                 }
-                st.pieces += self.table.segment(s0, s_out, t_out - t_in, acc) as u64;
+                st.pieces += match self.colors {
+                    None => self.table.segment(s0, s_out.0, t_out - t_in, acc),
+                    Some(_) => self.table.segment2(c0, s_out.1, s0, s_out.0, t_out - t_in, acc, splits),
+                } as u64;
                 if acc.transmittance < EARLY_TERMINATION {
                     st.early_terminated += 1;
                     return None;

@@ -95,8 +95,10 @@ impl std::ops::Add for SampleStats {
 pub struct Sampler<'a> {
     /// The mesh.
     pub mesh: &'a Mesh,
-    /// Its scalar.
+    /// Its scalar (the opacity field).
     pub scalars: Scalars<'a>,
+    /// The colour field, when it is not `scalars` (drawn particles carry it).
+    pub color_scalars: Option<Scalars<'a>>,
     /// Subpixel view.
     pub view: &'a View,
     /// Paper: opacity a(s); physical: extinction τ(s).
@@ -146,34 +148,61 @@ impl Sampler<'_> {
                     scalar: Linear::<f32>::new(scalar),
                     position: Linear::<[f32; 4]>::new(h),
                     k,
+                    color: self.color_of(cell).map(Linear::<f32>::new),
                 };
                 return (g, h);
             }
         }
-        let (points, scalar) = if piece == WHOLE {
+        let (points, scalar, color) = if piece == WHOLE {
             let t = self.mesh.tets[cell as usize];
-            (t.map(|v| self.mesh.point(v)), self.scalars.at(self.mesh, cell as usize))
+            (t.map(|v| self.mesh.point(v)), self.scalars.at(self.mesh, cell as usize), self.color_of(cell))
         } else {
             let p = &plan.pieces[piece as usize];
-            (p.points, p.scalars(self.scalars.at(self.mesh, cell as usize)))
+            (p.points, p.scalars(self.scalars.at(self.mesh, cell as usize)), self.color_of(cell).map(|c| p.scalars(c)))
         };
         // The hash's cell word: the global cell id when the mesh carries one (MPI pieces).
-        self.consts(plan.word(i), &points, scalar, k)
+        self.consts(plan.word(i), &points, scalar, color, k)
+    }
+
+    /// The colour field at cell `cell`'s vertices, when it is not the scalar.
+    #[inline(always)]
+    pub(crate) fn color_of(&self, cell: u32) -> Option<[f32; 4]> {
+        self.color_scalars.map(|c| c.at(self.mesh, cell as usize))
     }
 
     /// The per-candidate constants of a tetrahedron (world vertices `points`, vertex scalars
     /// `scalar`) whose candidates are keyed by cell word `word` and accepted with factor `k`,
     /// and its homogeneous subpixel vertices (projected in f64, rounded to f32).
-    fn consts(&self, word: u32, points: &[[f64; 3]; 4], scalar: [f32; 4], k: f32) -> (CellConsts, [[f32; 4]; 4]) {
+    fn consts(
+        &self,
+        word: u32,
+        points: &[[f64; 3]; 4],
+        scalar: [f32; 4],
+        color: Option<[f32; 4]>,
+        k: f32,
+    ) -> (CellConsts, [[f32; 4]; 4]) {
         let h = points.map(|p| (self.view.m * DVec3::from(p).extend(1.0)).to_array());
-        self.consts_of(word, &h, scalar, k)
+        self.consts_of(word, &h, scalar, color, k)
     }
 
     /// [`Sampler::consts`] from the f64 homogeneous subpixel vertices `h`.
     #[inline]
-    fn consts_of(&self, word: u32, h: &[[f64; 4]; 4], scalar: [f32; 4], k: f32) -> (CellConsts, [[f32; 4]; 4]) {
+    fn consts_of(
+        &self,
+        word: u32,
+        h: &[[f64; 4]; 4],
+        scalar: [f32; 4],
+        color: Option<[f32; 4]>,
+        k: f32,
+    ) -> (CellConsts, [[f32; 4]; 4]) {
         let h = h.map(|v| v.map(|c| c as f32));
-        let g = CellConsts { cell: word, scalar: Linear::<f32>::new(scalar), position: Linear::<[f32; 4]>::new(h), k };
+        let g = CellConsts {
+            cell: word,
+            scalar: Linear::<f32>::new(scalar),
+            position: Linear::<[f32; 4]>::new(h),
+            k,
+            color: color.map(Linear::<f32>::new),
+        };
         (g, h)
     }
 
@@ -644,6 +673,7 @@ mod tests {
         let sampler = Sampler {
             mesh: &mesh,
             scalars: Scalars::of(&field, false).unwrap(),
+            color_scalars: None,
             view: &view,
             weight: &lut,
             seed: 3,

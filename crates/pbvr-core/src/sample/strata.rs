@@ -182,6 +182,8 @@ struct Entry<'a> {
     word: u32,
     k: f32,
     cell_scalar: [f32; 4],
+    /// The colour field at the cell's vertices, when it is not the scalar.
+    cell_color: Option<[f32; 4]>,
     ensemble: u32,
     cull: Option<Cull<'a>>,
     /// Whether the plan is [`dense`].
@@ -227,6 +229,7 @@ impl Sampler<'_> {
             word: plan.word(i),
             k: plan.accept[i],
             cell_scalar: self.scalars.at(self.mesh, plan.cells[i] as usize),
+            cell_color: self.color_of(plan.cells[i]),
             ensemble,
             cull,
             dense: pass.dense,
@@ -281,7 +284,8 @@ impl Sampler<'_> {
         let split = node.id < MAX_ID && r.is_some_and(|r| worth_splitting(n, &r, width, height, entry.dense));
         if !split {
             let scalar = scalars_at(&node.weights, entry.cell_scalar);
-            let (g, _) = self.consts_of(entry.word, &node.h, scalar, entry.k);
+            let color = entry.cell_color.map(|c| scalars_at(&node.weights, c));
+            let (g, _) = self.consts_of(entry.word, &node.h, scalar, color, entry.k);
             self.run_cell::<KIND, S>(node.stream, &g, 0..n, entry.early, sink, st);
             return;
         }

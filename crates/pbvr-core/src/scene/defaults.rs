@@ -105,7 +105,18 @@ impl SceneSpec {
                 )));
             }
         }
-        let fd = mesh.field(&field).map_err(|e| Error::scene("field", e.to_string()))?;
+        // The colour field gives `range`; the opacity field the opacity points' default range.
+        let color_name = self.color_field.clone().unwrap_or_else(|| field.clone());
+        let opacity_name = self.opacity_field.clone().unwrap_or_else(|| field.clone());
+        let key_of = |name: &str| match name {
+            n if Some(n) == self.color_field.as_deref() => "color_field",
+            n if Some(n) == self.opacity_field.as_deref() => "opacity_field",
+            _ => "field",
+        };
+        mesh.field(&field).map_err(|e| Error::scene("field", e.to_string()))?;
+        let fd = mesh.field(&color_name).map_err(|e| Error::scene(key_of(&color_name), e.to_string()))?;
+        let fo = mesh.field(&opacity_name).map_err(|e| Error::scene(key_of(&opacity_name), e.to_string()))?;
+        let separate = color_name != opacity_name;
 
         let image = match (self.image, size) {
             (Some(im), Some((w, h))) => ImageSpec { width: w, height: h, ..im },
@@ -134,7 +145,7 @@ impl SceneSpec {
                 let r = widen(fd.min, fd.max).ok_or_else(|| {
                     Error::scene(
                         "transfer_function.range",
-                        format!("missing, and field '{field}' has no finite values"),
+                        format!("missing, and field '{color_name}' has no finite values"),
                     )
                 })?;
                 taken.push(format!("range [{}, {}] (field range)", r[0], r[1]));
@@ -151,11 +162,26 @@ impl SceneSpec {
                 p.scaled_to(range)
             }
         };
+        let opacity_range = match (t.opacity_range, separate) {
+            (Some(r), _) => Some(r),
+            (None, false) => None,
+            (None, true) => {
+                let r = widen(fo.min, fo.max).ok_or_else(|| {
+                    Error::scene(
+                        "transfer_function.opacity_range",
+                        format!("missing, and opacity field '{opacity_name}' has no finite values"),
+                    )
+                })?;
+                taken.push(format!("opacity_range [{}, {}] (opacity field range)", r[0], r[1]));
+                Some(r)
+            }
+        };
         let opacity = match &t.opacity_points {
             Some(p) => p.clone(),
             None => {
+                let [lo, hi] = opacity_range.unwrap_or(range);
                 taken.push("opacity ramp 0 → 1 over the range (ParaView's default)".to_string());
-                vec![(range[0], 0.0), (range[1], 1.0)]
+                vec![(lo, 0.0), (hi, 1.0)]
             }
         };
         let unit_distance = match t.unit_distance {
@@ -166,7 +192,8 @@ impl SceneSpec {
                 u
             }
         };
-        let transfer_function = TransferFunction::new(range, rgb, opacity, unit_distance)?;
+        let mut transfer_function = TransferFunction::new(range, rgb, opacity, unit_distance)?;
+        transfer_function.opacity_range = opacity_range;
         let scene = Scene {
             mesh: self.mesh.clone(),
             field,
@@ -175,6 +202,8 @@ impl SceneSpec {
             transfer_function,
             pbvr: self.pbvr.clone(),
             derived_fields: self.derived_fields.clone(),
+            color_field: self.color_field.clone(),
+            opacity_field: self.opacity_field.clone(),
         };
         // Every front end completes its scene here: the limits (buffer sizes included) are
         // checked before any buffer is made.
@@ -239,6 +268,14 @@ pub fn to_json(scene: &Scene, mesh: &str) -> serde_json::Value {
         },
         "pbvr": pbvr,
     });
+    if let Some(r) = t.opacity_range {
+        v["transfer_function"]["opacity_range"] = json!(r);
+    }
+    for (k, f) in [("color_field", &scene.color_field), ("opacity_field", &scene.opacity_field)] {
+        if let Some(f) = f {
+            v[k] = json!(f);
+        }
+    }
     if !scene.derived_fields.is_empty() {
         let derived: serde_json::Map<String, serde_json::Value> =
             scene.derived_fields.iter().map(|(n, e)| (n.clone(), json!(e))).collect();
@@ -250,7 +287,17 @@ pub fn to_json(scene: &Scene, mesh: &str) -> serde_json::Value {
 /// [`to_json`] as text in the scene format's key order, one block per line.
 pub fn to_json_text(scene: &Scene, mesh: &str) -> String {
     let v = to_json(scene, mesh);
-    let keys = ["mesh", "field", "derived_fields", "camera", "image", "transfer_function", "pbvr"];
+    let keys = [
+        "mesh",
+        "field",
+        "color_field",
+        "opacity_field",
+        "derived_fields",
+        "camera",
+        "image",
+        "transfer_function",
+        "pbvr",
+    ];
     let lines: Vec<String> =
         keys.iter().filter(|k| v.get(**k).is_some()).map(|k| format!("  \"{k}\": {}", v[*k])).collect();
     format!("{{\n{}\n}}\n", lines.join(",\n"))

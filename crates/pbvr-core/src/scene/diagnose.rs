@@ -110,7 +110,9 @@ pub fn causes(mesh: &Mesh, scene: &Scene, field_range: [f64; 2], cells: Option<C
         let (a, b) = (t.opacity_points[0].0, t.opacity_points[t.opacity_points.len() - 1].0);
         out.push(format!(
             "the transfer function is transparent over field '{}''s range [{}, {}] (opacity_points span [{a}, {b}])",
-            scene.field, field_range[0], field_range[1]
+            scene.opacity_field(),
+            field_range[0],
+            field_range[1]
         ));
     }
     out

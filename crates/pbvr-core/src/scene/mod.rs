@@ -94,6 +94,11 @@ pub struct Scene {
     /// `derived_fields`: new fields by expression (name, expression), added to the mesh by
     /// [`crate::derive::apply`] before the scene is drawn.
     pub derived_fields: crate::derive::DerivedFields,
+    /// `color_field`: the field that colours the particles, when not `field`.
+    pub color_field: Option<String>,
+    /// `opacity_field`: the field that decides where particles are (Eq. 1, the opacity
+    /// bounds, the acceptance), when not `field`.
+    pub opacity_field: Option<String>,
 }
 
 fn obj<'a>(v: &'a Value, key: &str) -> Result<&'a Map<String, Value>> {
@@ -164,7 +169,20 @@ impl Scene {
             transfer_function,
             pbvr: PbvrSettings::default(),
             derived_fields: Vec::new(),
+            color_field: None,
+            opacity_field: None,
         }
+    }
+
+    /// The field that colours the particles: `color_field`, else `field`.
+    pub fn color_field(&self) -> &str {
+        self.color_field.as_deref().unwrap_or(&self.field)
+    }
+
+    /// The field that decides the opacity (and so where the particles are): `opacity_field`,
+    /// else `field`.
+    pub fn opacity_field(&self) -> &str {
+        self.opacity_field.as_deref().unwrap_or(&self.field)
     }
 
     /// The mesh file, or an error naming the missing `mesh` key for a scene made for an
@@ -233,6 +251,8 @@ pub struct TfSpec {
     pub colormap: Option<ColormapRef>,
     /// `opacity_points`.
     pub opacity_points: Option<Vec<(f64, f64)>>,
+    /// `opacity_range`.
+    pub opacity_range: Option<[f64; 2]>,
     /// `unit_distance`.
     pub unit_distance: Option<f64>,
 }
@@ -257,6 +277,10 @@ pub struct SceneSpec {
     pub pbvr: PbvrSettings,
     /// `derived_fields` (name, expression), in the file's order.
     pub derived_fields: crate::derive::DerivedFields,
+    /// `color_field`.
+    pub color_field: Option<String>,
+    /// `opacity_field`.
+    pub opacity_field: Option<String>,
 }
 
 impl Default for SceneSpec {
@@ -271,6 +295,8 @@ impl Default for SceneSpec {
             has_transfer_function: false,
             pbvr: PbvrSettings::default(),
             derived_fields: Vec::new(),
+            color_field: None,
+            opacity_field: None,
         }
     }
 }
@@ -318,7 +344,8 @@ impl SceneSpec {
             )
         })?;
         let camera = Camera::new(c.position, c.focal_point, c.view_up, c.projection, im.width, im.height)?;
-        let transfer_function = TransferFunction::new(range, rgb, opacity, ud)?;
+        let mut transfer_function = TransferFunction::new(range, rgb, opacity, ud)?;
+        transfer_function.opacity_range = t.opacity_range;
         let scene = Scene {
             mesh: self.mesh,
             field,
@@ -327,6 +354,8 @@ impl SceneSpec {
             transfer_function,
             pbvr: self.pbvr,
             derived_fields: self.derived_fields,
+            color_field: self.color_field,
+            opacity_field: self.opacity_field,
         };
         limits::check_scene(&scene)?;
         Ok(scene)
@@ -342,7 +371,18 @@ impl SceneSpec {
         check_keys(
             r,
             "",
-            &["mesh", "field", "camera", "image", "transfer_function", "colormap", "pbvr", "derived_fields"],
+            &[
+                "mesh",
+                "field",
+                "color_field",
+                "opacity_field",
+                "camera",
+                "image",
+                "transfer_function",
+                "colormap",
+                "pbvr",
+                "derived_fields",
+            ],
         )?;
         let derived_fields = match r.get("derived_fields") {
             None => Vec::new(),
@@ -376,16 +416,21 @@ impl SceneSpec {
             Some(m) => Some(m.as_str().ok_or_else(|| Error::scene("mesh", "must be a string"))?),
             None => None,
         };
-        let field = match r.get("field") {
-            None => None,
-            Some(v) => {
-                let f = v.as_str().ok_or_else(|| Error::scene("field", "must be a string"))?;
-                if f.is_empty() {
-                    return Err(Error::scene("field", "must not be empty"));
+        let name_key = |k: &str| -> Result<Option<String>> {
+            match r.get(k) {
+                None => Ok(None),
+                Some(v) => {
+                    let f = v.as_str().ok_or_else(|| Error::scene(k, "must be a string"))?;
+                    if f.is_empty() {
+                        return Err(Error::scene(k, "must not be empty"));
+                    }
+                    Ok(Some(f.to_string()))
                 }
-                Some(f.to_string())
             }
         };
+        let field = name_key("field")?;
+        let color_field = name_key("color_field")?;
+        let opacity_field = name_key("opacity_field")?;
 
         let image = match r.get("image") {
             None => None,
@@ -449,7 +494,11 @@ impl SceneSpec {
             Some(v) => obj(v, "transfer_function")?,
             None => &empty,
         };
-        check_keys(t, "transfer_function", &["range", "rgb_points", "opacity_points", "unit_distance", "colormap"])?;
+        check_keys(
+            t,
+            "transfer_function",
+            &["range", "opacity_range", "rgb_points", "opacity_points", "unit_distance", "colormap"],
+        )?;
         if let Some(v) = t.get("range") {
             let range = nums(v, "transfer_function.range")?;
             let range: [f64; 2] = <[f64; 2]>::try_from(range.as_slice())
@@ -458,6 +507,15 @@ impl SceneSpec {
                 return Err(Error::scene("transfer_function.range", format!("min must be < max, got {range:?}")));
             }
             tf.range = Some(range);
+        }
+        if let Some(v) = t.get("opacity_range") {
+            let k = "transfer_function.opacity_range";
+            let r = nums(v, k)?;
+            let r: [f64; 2] = <[f64; 2]>::try_from(r.as_slice()).map_err(|_| Error::scene(k, "needs [min, max]"))?;
+            if r[0] >= r[1] {
+                return Err(Error::scene(k, format!("min must be < max, got {r:?}")));
+            }
+            tf.opacity_range = Some(r);
         }
         let (colormap, cm_key) = match (t.get("colormap"), r.get("colormap")) {
             (Some(v), _) => (Some(v), "transfer_function.colormap"),
@@ -555,6 +613,8 @@ impl SceneSpec {
             has_transfer_function: has_tf,
             pbvr,
             derived_fields,
+            color_field,
+            opacity_field,
         })
     }
 }

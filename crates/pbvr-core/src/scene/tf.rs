@@ -19,6 +19,10 @@ pub struct TransferFunction {
     pub opacity_points: Vec<(f64, f64)>,
     /// World length that opacities refer to.
     pub unit_distance: f64,
+    /// The opacity field's range the opacity points were made over (`opacity_range`), when
+    /// the opacity comes from another field than the colour; `None`: [`Self::range`].
+    /// Drawing does not read it (the points are absolute); editors and defaults do.
+    pub opacity_range: Option<[f64; 2]>,
 }
 
 /// Evaluates a clamped piecewise-linear function given by sorted points.
@@ -72,7 +76,12 @@ impl TransferFunction {
         if opacity_points.iter().any(|(x, a)| !x.is_finite() || !(0.0..=1.0).contains(a)) {
             return Err(Error::scene("transfer_function.opacity_points", "opacities must be in 0..1 and x finite"));
         }
-        Ok(TransferFunction { range, rgb_points, opacity_points, unit_distance })
+        Ok(TransferFunction { range, rgb_points, opacity_points, unit_distance, opacity_range: None })
+    }
+
+    /// The range of the opacity points' field: `opacity_range`, else `range`.
+    pub fn opacity_range(&self) -> [f64; 2] {
+        self.opacity_range.unwrap_or(self.range)
     }
 
     /// Colour at scalar `s`.

@@ -32,6 +32,8 @@ pub fn scene(camera: Camera, tf: TransferFunction, pbvr: PbvrSettings) -> Scene 
         transfer_function: tf,
         pbvr,
         derived_fields: Vec::new(),
+        color_field: None,
+        opacity_field: None,
     }
 }
 

@@ -173,6 +173,8 @@ impl Scenes {
                 transfer_function: tf,
                 pbvr,
                 derived_fields: Vec::new(),
+                color_field: None,
+                opacity_field: None,
             },
         )
     }

@@ -477,6 +477,12 @@ impl GpuBackend {
                 "the GPU plans views itself but was handed a host plan".into(),
             )));
         }
+        if r.color_scalars.is_some() {
+            return Err(GpuError::Unsupported {
+                what: "colour by one field and opacity by another (color_field / opacity_field)".into(),
+                advice: "use --backend cpu for separate colour and opacity fields (the GPU backend draws one field)",
+            });
+        }
         Ok(())
     }
 
