@@ -615,6 +615,29 @@ impl PyScene {
         self.set_block("pbvr", value)
     }
 
+    /// `color_field`: the field that colours the particles (None: `field`). Checked by the
+    /// scene parser.
+    #[getter]
+    fn color_field(&self, py: Python<'_>) -> PyResult<Py<PyAny>> {
+        self.block(py, "color_field")
+    }
+
+    #[setter(color_field)]
+    fn set_color_field(&mut self, value: &Bound<'_, PyAny>) -> PyResult<()> {
+        self.set_block("color_field", value)
+    }
+
+    /// `opacity_field`: the field the opacity (where particles are) comes from (None: `field`).
+    #[getter]
+    fn opacity_field(&self, py: Python<'_>) -> PyResult<Py<PyAny>> {
+        self.block(py, "opacity_field")
+    }
+
+    #[setter(opacity_field)]
+    fn set_opacity_field(&mut self, value: &Bound<'_, PyAny>) -> PyResult<()> {
+        self.set_block("opacity_field", value)
+    }
+
     /// The `derived_fields` block as a dict (name -> expression; empty when none). Setting
     /// it is checked by the scene parser (syntax; the names when a mesh is drawn).
     #[getter]

@@ -66,3 +66,29 @@ def test_movie_equals_the_cli(shared, tmp_path, cli):
     assert r["written"] == 3 and (tmp_path / "m.gif").stat().st_size > 0
     with pytest.raises(pbvr.RefusedError, match=".gif, .mp4"):
         pbvr.movie(rfa, tmp_path / "m.avi")
+
+
+def test_colour_by_one_field_opacity_by_another(shared, tmp_path, cli):
+    m = pbvr.read(shared / "datasets/rfa.vtu")
+    img = pbvr.render(m, field="temperature", color_field="damage", size=SIZE, particles=200000, seed=2)
+    assert img.array.any()
+    s = pbvr.Scene.load(shared / "scenes/rfa_small.json")
+    assert s.color_field is None and s.opacity_field is None
+    s.color_field = "damage"
+    s.opacity_field = "temperature"
+    assert (s.color_field, s.opacity_field) == ("damage", "temperature")
+    s.save(tmp_path / "s.json")
+    a = pbvr.render_scene(s, size=SIZE)
+    cli("render", tmp_path / "s.json", "-o", tmp_path / "cli.png", "--size", "96x72")
+    np.testing.assert_array_equal(a.array, png_array(tmp_path / "cli.png"))
+    # Another colour field changes the picture; naming the drawn field itself does not.
+    b = pbvr.render_scene(shared / "scenes/rfa_small.json", size=SIZE)
+    assert not np.array_equal(a.array, b.array)
+    s.color_field = "temperature"
+    np.testing.assert_array_equal(pbvr.render_scene(s, size=SIZE).array, b.array)
+    s.color_field = None
+    assert s.color_field is None
+    # A derived field through render's keywords.
+    c = pbvr.render(m, field="temperature", color_field="cool", derived_fields={"cool": "100 - temperature"},
+                    size=SIZE, particles=200000, seed=2)
+    assert c.array.any() and "cool" not in [f["name"] for f in m.fields]

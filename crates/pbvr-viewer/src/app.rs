@@ -368,16 +368,45 @@ fn field_choices(mesh: &pbvr_core::Mesh) -> Vec<String> {
     v
 }
 
+/// `x` mapped linearly from range `from` onto range `to`.
+fn remap(x: f64, from: [f64; 2], to: [f64; 2]) -> f64 {
+    to[0] + (x - from[0]) / (from[1] - from[0]) * (to[1] - to[0])
+}
+
 /// `tf` with its points mapped linearly from its range onto `range`.
 fn rescaled(tf: &TransferFunction, range: [f64; 2]) -> pbvr_core::Result<TransferFunction> {
-    let [a, b] = tf.range;
-    let map = |x: f64| range[0] + (x - a) / (b - a) * (range[1] - range[0]);
+    let from = tf.range;
     TransferFunction::new(
         range,
-        tf.rgb_points.iter().map(|&(x, c)| (map(x), c)).collect(),
-        tf.opacity_points.iter().map(|&(x, o)| (map(x), o)).collect(),
+        tf.rgb_points.iter().map(|&(x, c)| (remap(x, from, range), c)).collect(),
+        tf.opacity_points.iter().map(|&(x, o)| (remap(x, from, range), o)).collect(),
         tf.unit_distance,
     )
+}
+
+/// `tf` with its colour points mapped from `tf.range` onto `color` and its opacity points
+/// from `tf.opacity_range()` onto `opacity` (`opacity_range` set when the two differ): the
+/// transfer function of a scene whose colour and opacity fields change.
+fn rescaled_apart(tf: &TransferFunction, color: [f64; 2], opacity: [f64; 2]) -> pbvr_core::Result<TransferFunction> {
+    let (fc, fo) = (tf.range, tf.opacity_range());
+    let mut t = TransferFunction::new(
+        color,
+        tf.rgb_points.iter().map(|&(x, c)| (remap(x, fc, color), c)).collect(),
+        tf.opacity_points.iter().map(|&(x, o)| (remap(x, fo, opacity), o)).collect(),
+        tf.unit_distance,
+    )?;
+    t.opacity_range = (color != opacity).then_some(opacity);
+    Ok(t)
+}
+
+/// A field's finite range as a valid transfer-function range.
+fn field_range(f: &pbvr_core::Field) -> [f64; 2] {
+    let (lo, hi) = (f.min, f.max);
+    if hi > lo {
+        [lo, hi]
+    } else {
+        [lo, lo + lo.abs().max(1.0) * 1e-6]
+    }
 }
 
 impl ViewerApp {
@@ -441,11 +470,12 @@ impl ViewerApp {
 
     /// The histogram of the shown field (recomputed when the volume or field changed).
     fn refresh_histogram(&mut self) {
-        let key = (self.session.current(), self.session.scene.field.clone());
+        let key = (self.session.current(), self.session.scene.opacity_field().to_string());
         if key == self.histogram_key {
             return;
         }
-        let range = self.session.scene.transfer_function.range;
+        // Over the opacity field's range: the opacity points are in its units.
+        let range = self.session.scene.transfer_function.opacity_range();
         self.histogram = match self.session.mesh().field(&key.1) {
             Ok(f) if f.components == 1 => histogram(f.values.iter().map(|v| *v as f64), range, HISTOGRAM_BINS),
             _ => vec![0; HISTOGRAM_BINS],
@@ -863,12 +893,11 @@ impl ViewerApp {
             return false;
         }
         let Ok(f) = self.session.mesh().field(&name) else { return false };
-        let (lo, hi) = (f.min, f.max);
-        if !(lo.is_finite() && hi.is_finite()) {
+        if !(f.min.is_finite() && f.max.is_finite()) {
             self.status = format!("derived field '{name}' has no finite values");
             return true;
         }
-        let range = if hi > lo { [lo, hi] } else { [lo, lo + lo.abs().max(1.0) * 1e-6] };
+        let range = field_range(&f);
         let tf = self.session.scene.transfer_function.clone();
         let old = self.session.scene.field.clone();
         self.session.scene.field = name.clone();
@@ -906,12 +935,45 @@ impl ViewerApp {
         if field != self.session.scene.field {
             match self.session.mesh().field(&field) {
                 Ok(f) => {
-                    let (lo, hi) = (f.min, f.max);
-                    let range = if hi > lo { [lo, hi] } else { [lo, lo + lo.abs().max(1.0) * 1e-6] };
+                    let range = field_range(&f);
                     let old = self.session.scene.field.clone();
                     self.session.scene.field = field;
-                    if !self.set_tf(rescaled(&tf, range), false) {
+                    // With a colour field of its own, `field` gives the opacity only.
+                    let t = match self.session.scene.color_field.is_some() {
+                        false => rescaled(&tf, range),
+                        true => rescaled_apart(&tf, tf.range, range),
+                    };
+                    if !self.set_tf(t, false) {
                         self.session.scene.field = old;
+                    }
+                    return true;
+                }
+                Err(e) => self.status = format!("{e}"),
+            }
+        }
+        // Colour by another field (the scene's color_field): its own colour range; the
+        // opacity stays with `field`.
+        const SAME: &str = "(the field)";
+        let shown = self.session.scene.color_field.clone().unwrap_or_else(|| SAME.to_string());
+        let mut color = shown.clone();
+        egui::ComboBox::from_label("colour by").selected_text(color.clone()).show_ui(ui, |ui| {
+            ui.selectable_value(&mut color, SAME.to_string(), SAME);
+            for f in &fields {
+                ui.selectable_value(&mut color, f.clone(), f);
+            }
+        });
+        if color != shown {
+            let target = (color != SAME && color != self.session.scene.field).then_some(color);
+            let range = match &target {
+                Some(c) => self.session.mesh().field(c).map(|f| field_range(&f)),
+                None => Ok(tf.opacity_range()),
+            };
+            match range {
+                Ok(range) => {
+                    let old = self.session.scene.color_field.clone();
+                    self.session.scene.color_field = target;
+                    if !self.set_tf(rescaled_apart(&tf, range, tf.opacity_range()), false) {
+                        self.session.scene.color_field = old;
                     }
                     return true;
                 }
@@ -960,7 +1022,11 @@ impl ViewerApp {
             a || b
         });
         if r.inner && range[0] < range[1] {
-            changed |= self.set_tf(rescaled(&tf, range), false);
+            let t = match self.session.scene.color_field.is_some() {
+                false => rescaled(&tf, range),
+                true => rescaled_apart(&tf, range, tf.opacity_range()),
+            };
+            changed |= self.set_tf(t, false);
         }
         let mut unit = tf.unit_distance;
         let u = ui.horizontal(|ui| {
@@ -969,7 +1035,8 @@ impl ViewerApp {
             ui.add(egui::DragValue::new(&mut unit).speed(speed).range(1e-9..=1e9)).labelled_by(l.id).changed()
         });
         if u.inner && unit > 0.0 {
-            let new = TransferFunction::new(tf.range, tf.rgb_points.clone(), tf.opacity_points.clone(), unit);
+            let new = TransferFunction::new(tf.range, tf.rgb_points.clone(), tf.opacity_points.clone(), unit)
+                .map(|t| TransferFunction { opacity_range: tf.opacity_range, ..t });
             changed |= self.set_tf(new, false);
         }
         changed |= self.opacity_editor(ui);
@@ -985,7 +1052,7 @@ impl ViewerApp {
         let (rect, resp) = ui.allocate_exact_size(Vec2::new(width, 140.0), Sense::click_and_drag());
         let painter = ui.painter_at(rect);
         painter.rect_filled(rect, 2.0, Color32::from_gray(24));
-        let [lo, hi] = tf.range;
+        let [lo, hi] = tf.opacity_range();
         let to_screen = |x: f64, a: f64| {
             Pos2::new(
                 rect.left() + ((x - lo) / (hi - lo)) as f32 * rect.width(),
@@ -1066,7 +1133,8 @@ impl ViewerApp {
             }
         }
         if edited {
-            let new = TransferFunction::new(tf.range, tf.rgb_points.clone(), points, tf.unit_distance);
+            let new = TransferFunction::new(tf.range, tf.rgb_points.clone(), points, tf.unit_distance)
+                .map(|t| TransferFunction { opacity_range: tf.opacity_range, ..t });
             return self.set_tf(new, false);
         }
         false
@@ -1304,6 +1372,46 @@ mod ui_tests {
         // The shown picture is what a fresh render of the edited scene gives (same particles).
         let (fresh, _) = pbvr_core::render(s.mesh(), &s.rest_scene(), &Default::default()).unwrap();
         assert!(fresh == *s.picture(), "the recoloured picture is not the edited scene's");
+    }
+
+    /// "colour by" another field: that field's range colours, the opacity points stay in the
+    /// drawn field's units (opacity_range), and the picture is the edited scene's; back to
+    /// "(the field)" restores one range. A derived field typed in the editor is drawn.
+    #[test]
+    fn colour_by_another_field_and_a_typed_derived_field() {
+        let mut h = harness(1);
+        steps(&mut h, 3);
+        let before = h.state().session.scene.transfer_function.clone();
+        h.get_by_label("colour by").click();
+        steps(&mut h, 2);
+        h.get_by_label("damage").click();
+        steps(&mut h, 3);
+        let s = &h.state().session;
+        let damage = s.mesh().field("damage").unwrap();
+        let tf = &s.scene.transfer_function;
+        assert_eq!(s.scene.color_field.as_deref(), Some("damage"));
+        assert_eq!(tf.range, [damage.min, damage.max]);
+        assert_eq!((&tf.opacity_points, tf.opacity_range()), (&before.opacity_points, before.range));
+        let (fresh, _) = pbvr_core::render(s.mesh(), &s.rest_scene(), &Default::default()).unwrap();
+        assert!(fresh == *s.picture(), "the picture is not the edited scene's");
+        h.get_by_label("colour by").click();
+        steps(&mut h, 2);
+        h.get_by_label("(the field)").click();
+        steps(&mut h, 2);
+        let tf = &h.state().session.scene.transfer_function;
+        assert_eq!(h.state().session.scene.color_field, None);
+        assert_eq!((tf.range, tf.opacity_range), (before.range, None));
+        // A derived field, typed and added, becomes the field drawn.
+        h.get_by_label("derive").click();
+        h.step();
+        h.get_by_label("derive").type_text("cool = 100 - temperature");
+        steps(&mut h, 2);
+        h.get_by_label("add").click();
+        steps(&mut h, 3);
+        let s = &h.state().session;
+        assert_eq!(s.scene.field, "cool", "status: {}", h.state().status);
+        assert_eq!(s.scene.derived_fields, vec![("cool".to_string(), "100 - temperature".to_string())]);
+        assert_eq!(s.mesh().field("cool").unwrap().max, 100.0 - s.mesh().field("temperature").unwrap().min);
     }
 
     /// The GPU backend on the harness's own wgpu device, resident: the window samples the

@@ -38,6 +38,12 @@ pub struct Args {
     /// Field to draw (overrides the scene's).
     #[arg(long)]
     field: Option<String>,
+    /// Colour by this field (the scene's `color_field`).
+    #[arg(long, value_name = "NAME")]
+    color_field: Option<String>,
+    /// Take the opacity from this field (the scene's `opacity_field`).
+    #[arg(long, value_name = "NAME")]
+    opacity_field: Option<String>,
     /// A derived field NAME=EXPRESSION (repeatable; docs/scene.md).
     #[arg(long, value_name = "NAME=EXPR")]
     derive: Vec<String>,
@@ -68,6 +74,7 @@ pub fn run(a: Args) -> Result<()> {
         spec.field = Some(f.clone());
     }
     crate::cmd::render::add_derived(&mut spec, &a.derive)?;
+    crate::cmd::render::set_fields(&mut spec, a.color_field.as_deref(), a.opacity_field.as_deref());
     a.overrides.apply_settings(&mut spec.pbvr)?;
     let size = a.overrides.size()?;
     let mesh_path = spec.mesh.clone().context("scene: key 'mesh': missing")?;

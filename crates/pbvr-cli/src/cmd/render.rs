@@ -29,6 +29,12 @@ pub struct Args {
     /// Vector fields give NAME_magnitude and NAME_0.. (ParaView's NAME_Magnitude, NAME_X.. too).
     #[arg(long)]
     field: Option<String>,
+    /// Colour by this field (the scene's `color_field`; the opacity stays with `--field`'s).
+    #[arg(long, value_name = "NAME")]
+    color_field: Option<String>,
+    /// Take the opacity (where particles are) from this field (the scene's `opacity_field`).
+    #[arg(long, value_name = "NAME")]
+    opacity_field: Option<String>,
     /// A derived field NAME=EXPRESSION (repeatable; added to the scene's `derived_fields`,
     /// replacing one of the same name): draw it with `--field NAME`.
     #[arg(long, value_name = "NAME=EXPR")]
@@ -350,6 +356,17 @@ fn warn_if_empty(mesh: &Mesh, scene: &Scene, pic: &pbvr_core::Picture, cells: Op
     }
 }
 
+/// `--color-field` and `--opacity-field` into the scene (a scene's range and points stay in
+/// the units it gives them: a colour field of other units wants its range too).
+pub fn set_fields(spec: &mut SceneSpec, color: Option<&str>, opacity: Option<&str>) {
+    if let Some(c) = color {
+        spec.color_field = Some(c.to_string());
+    }
+    if let Some(o) = opacity {
+        spec.opacity_field = Some(o.to_string());
+    }
+}
+
 /// Adds `--derive NAME=EXPR` arguments to the scene's derived fields (one of the same name
 /// is replaced), checking their syntax.
 pub fn add_derived(spec: &mut SceneSpec, args: &[String]) -> Result<()> {
@@ -402,6 +419,7 @@ pub fn run(a: Args) -> Result<()> {
         spec.field = Some(f.clone());
     }
     add_derived(&mut spec, &a.derive)?;
+    set_fields(&mut spec, a.color_field.as_deref(), a.opacity_field.as_deref());
     a.overrides.apply_settings(&mut spec.pbvr)?;
     let size = a.overrides.size()?;
     if a.mpi {

@@ -92,6 +92,9 @@ def render(
     layers=None,
     depth_enhancement=None,
     threads=None,
+    color_field=None,
+    opacity_field=None,
+    derived_fields=None,
 ):
     """Render ``mesh`` and return an :class:`Image`.
 
@@ -116,11 +119,21 @@ def render(
         method: "particles" (PBVR) or "raycast" (the exact reference).
         backend: "auto" or "cpu" ("gpu" is not in these bindings yet).
         threads: worker threads (default: all cores); the image does not depend on it.
+        color_field, opacity_field: colour by one field and take the opacity from another
+            (the scene's keys; each defaults to ``field``).
+        derived_fields: dict name -> expression of new fields (docs/scene.md), usable as
+            ``field``, ``color_field`` or ``opacity_field``; ``mesh`` itself is not changed.
     """
     mesh = _as_mesh(mesh)
     partial = {}
     if field is not None:
         partial["field"] = field
+    if color_field is not None:
+        partial["color_field"] = color_field
+    if opacity_field is not None:
+        partial["opacity_field"] = opacity_field
+    if derived_fields:
+        partial["derived_fields"] = dict(derived_fields)
     if camera is not None:
         partial["camera"] = camera
     if transfer_function is not None:

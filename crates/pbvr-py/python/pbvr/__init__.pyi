@@ -126,6 +126,8 @@ class Scene:
     transfer_function: dict[str, Any]
     pbvr: dict[str, Any]
     derived_fields: dict[str, str]
+    color_field: Optional[str]
+    opacity_field: Optional[str]
     @staticmethod
     def load(path: PathLike) -> "Scene":
         """Reads a scene file."""
@@ -162,6 +164,9 @@ def render(
     layers: Optional[int] = None,
     depth_enhancement: Optional[bool] = None,
     threads: Optional[int] = None,
+    color_field: Optional[str] = None,
+    opacity_field: Optional[str] = None,
+    derived_fields: Optional[Mapping[str, str]] = None,
 ) -> Image:
     """Renders a mesh; defaults for everything not given."""
 

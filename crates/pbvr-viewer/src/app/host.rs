@@ -130,7 +130,8 @@ impl ViewerApp {
             return false;
         };
         let tf = self.session.scene.transfer_function.clone();
-        let new = TransferFunction::new(tf.range, p.scaled_to(tf.range), tf.opacity_points.clone(), tf.unit_distance);
+        let new = TransferFunction::new(tf.range, p.scaled_to(tf.range), tf.opacity_points.clone(), tf.unit_distance)
+            .map(|t| TransferFunction { opacity_range: tf.opacity_range, ..t });
         let redraw = self.set_tf(new, true);
         if redraw {
             self.held_change = true;
