@@ -27,6 +27,8 @@ struct ScalarsKey {
     ptr: usize,
     len: usize,
     cell: bool,
+    /// The colour field's values (address, length), when it is another field.
+    color: Option<(usize, usize)>,
 }
 
 /// The device's copy of what a frame draws from, and the keys it was made from.
@@ -46,6 +48,9 @@ pub struct Resident {
     pub n_base: u32,
     /// Whether the scalars are per cell.
     pub cell_scalars: bool,
+    /// Values per point or cell in the scalars buffer: 1, or 2 (opacity, colour) with a
+    /// separate colour field.
+    pub scal_stride: u32,
 }
 
 /// The largest storage binding a whole-mesh array may take, or the error naming it.
@@ -107,14 +112,33 @@ impl Resident {
             Scalars::Point(v) => (v, false),
             Scalars::Cell(v) => (v, true),
         };
-        let skey = ScalarsKey { ptr: values.as_ptr() as usize, len: values.len(), cell };
+        let colors = r.color_scalars.map(|c| match c {
+            Scalars::Point(v) | Scalars::Cell(v) => v,
+        });
+        let skey = ScalarsKey {
+            ptr: values.as_ptr() as usize,
+            len: values.len(),
+            cell,
+            color: colors.map(|c| (c.as_ptr() as usize, c.len())),
+        };
         if self.scalars != Some(skey) {
+            // A separate colour field: each opacity value followed by its colour value.
+            let interleaved: Vec<f32>;
+            let data: &[f32] = match colors {
+                None => values,
+                Some(c) => {
+                    interleaved = values.iter().zip(c).flat_map(|(&o, &c)| [o, c]).collect();
+                    &interleaved
+                }
+            };
+            let bytes = data.len() as u64 * 4;
             if !cell {
-                fits(gpu, format!("the field's {} point values", values.len()), values.len() as u64 * 4)?;
+                fits(gpu, format!("the field's {} point values", data.len()), bytes)?;
             }
-            q.write_buffer(pool.get(d, "scalars", values.len() as u64 * 4, s), 0, bytemuck::cast_slice(values));
-            written += values.len() as u64 * 4;
+            q.write_buffer(pool.get(d, "scalars", bytes, s), 0, bytemuck::cast_slice(data));
+            written += bytes;
             self.cell_scalars = cell;
+            self.scal_stride = if colors.is_some() { 2 } else { 1 };
             self.scalars = Some(skey);
         }
         let cache = r.cache;

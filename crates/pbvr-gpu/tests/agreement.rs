@@ -179,6 +179,56 @@ fn portable_tier_agrees_too() {
     compare(&mut gpu, &mesh, &scene, "block physical key32 depth enhancement");
 }
 
+/// Colour by one field and opacity by another (`color_field`): rfa coloured by its damage
+/// field where temperature decides the opacity, on both key tiers, both modes (physical mode
+/// splits deep cells into pieces, which carry both fields), and a cell colour field on the
+/// generated block.
+#[test]
+fn separate_colour_and_opacity_fields_agree() {
+    let (mesh, scene) = shared_scene("rfa.json", 240, 160);
+    let damage = mesh.field("damage").unwrap();
+    let mut s = scene.clone();
+    s.color_field = Some("damage".into());
+    s.transfer_function = TransferFunction::new(
+        [damage.min, damage.max],
+        vec![
+            (damage.min, [0.1, 0.3, 0.9]),
+            (0.5 * (damage.min + damage.max), [0.9, 0.9, 0.2]),
+            (damage.max, [0.9, 0.1, 0.1]),
+        ],
+        scene.transfer_function.opacity_points.clone(),
+        scene.transfer_function.unit_distance,
+    )
+    .unwrap();
+    for tier in [None, Some(Tier::Key32)] {
+        let mut gpu = backend(tier);
+        for mode in [Mode::Paper, Mode::Physical] {
+            let mut t = s.clone();
+            t.pbvr.mode = Some(mode);
+            t.pbvr.particles = Some(1_000_000);
+            t.pbvr.subpixel_level = 2;
+            compare(&mut gpu, &mesh, &t, &format!("rfa coloured by damage, {mode:?}, tier {tier:?}"));
+        }
+    }
+    // A cell colour field beside a cell opacity field is drawn; a point one beside a cell one
+    // is refused with advice.
+    let (mut mesh, mut scene) = block_scene(Projection::Perspective { view_angle: 40.0 }, Mode::Physical);
+    let n = mesh.tets.len();
+    let cells: Vec<f64> = (0..n).map(|c| (c % 7) as f64 / 6.0).collect();
+    let ml = mesh.cell_to_point(&mesh.field("marschner_lobb").unwrap());
+    let per_cell: Vec<f64> =
+        mesh.tets.iter().map(|t| t.iter().map(|&v| ml.values[v as usize] as f64).sum::<f64>() / 4.0).collect();
+    mesh.fields.push(pbvr_core::Field::from_f64("stripes", pbvr_core::Location::Cell, 1, &cells));
+    mesh.fields.push(pbvr_core::Field::from_f64("ml_cells", pbvr_core::Location::Cell, 1, &per_cell));
+    scene.field = "ml_cells".into();
+    scene.color_field = Some("stripes".into());
+    let mut gpu = backend(None);
+    compare(&mut gpu, &mesh, &scene, "block, cell colour and cell opacity fields");
+    scene.field = "marschner_lobb".into();
+    let e = render_scene(&mut gpu, &mesh, &scene).err().expect("a point opacity field with a cell colour field");
+    assert!(e.to_string().contains("--backend cpu"), "{e}");
+}
+
 #[test]
 fn the_browsers_choice_of_uniform_parameters_draws_the_same() {
     // WebGPU's default allows 8 storage buffers a stage: there the parameters are uniforms

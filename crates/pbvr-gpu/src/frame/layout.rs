@@ -75,6 +75,8 @@ impl Layout {
 pub(super) struct Binds {
     pub(super) generation: u64,
     pub(super) key: LayoutKey,
+    /// How the scalars are bound: per cell (sliced per group), and values per point or cell.
+    pub(super) scalars_as: (bool, u32),
     pub(super) project: wgpu::BindGroup,
     pub(super) start: wgpu::BindGroup,
     pub(super) next: wgpu::BindGroup,
@@ -199,7 +201,8 @@ impl GpuBackend {
         pool.get(d, "acc backup", pw as u64 * ph as u64 * 12, s);
         pool.get(d, "rgba", pw as u64 * ph as u64 * 4, s);
         let gen = pool.generation();
-        if self.binds.as_ref().is_some_and(|b| b.generation == gen && b.key == lay.key) {
+        let scalars_as = (res.cell_scalars, res.scal_stride.max(1));
+        if self.binds.as_ref().is_some_and(|b| b.generation == gen && b.key == lay.key && b.scalars_as == scalars_as) {
             return;
         }
         let pool: &Pool = pool;
@@ -215,8 +218,9 @@ impl GpuBackend {
         let tets = |g: &Group| slice(buf("tets"), g.c0 as u64 * 16, g.span as u64 * 16);
         let info = |g: &Group| slice(buf("cellinfo"), g.c0 as u64 * 8, g.span as u64 * 8);
         let cell_scalars = res.cell_scalars;
+        let stride = scalars_as.1 as u64;
         let scalars = |g: &Group| match cell_scalars {
-            true => slice(buf("scalars"), g.c0 as u64 * 4, g.span as u64 * 4),
+            true => slice(buf("scalars"), g.c0 as u64 * 4 * stride, g.span as u64 * 4 * stride),
             false => whole("scalars"),
         };
         let p = &self.project;
@@ -227,6 +231,7 @@ impl GpuBackend {
         let mut b = Binds {
             generation: gen,
             key: lay.key,
+            scalars_as,
             project,
             start,
             next,

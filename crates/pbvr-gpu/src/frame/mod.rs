@@ -65,7 +65,9 @@ const FIRST_PIECES: u32 = 1 << 14;
 
 /// Bytes of an entry (two vec4<u32>) and of a piece's geometry (five vec4).
 const ENTRY_BYTES: u64 = 32;
-const GEOM_BYTES: u64 = 80;
+/// Bytes per piece in the plan buffer: 4 homogeneous vertices, the vertex scalars and the
+/// vertex colour values (`PIECE_VEC4S` in frame.wgsl).
+const GEOM_BYTES: u64 = 96;
 
 /// Statistics read-backs of resident frames in flight at most (more waits for the oldest).
 const IN_FLIGHT: usize = 4;
@@ -338,6 +340,8 @@ impl GpuBackend {
             background: [bg[0], bg[1], bg[2], 0.0],
             depth_enhancement: r.depth_enhancement as u32,
             cell_scalars: self.resident.cell_scalars as u32,
+            scal_stride: self.resident.scal_stride,
+            pad: [0; 3],
             key32: (self.gpu.caps.tier == Tier::Key32) as u32,
             pix_width: r.width,
             norm: subpixel_weight(draw.weight, v.level),
@@ -477,10 +481,11 @@ impl GpuBackend {
                 "the GPU plans views itself but was handed a host plan".into(),
             )));
         }
-        if r.color_scalars.is_some() {
+        let cell = |s: &pbvr_core::backend::Scalars<'_>| matches!(s, pbvr_core::backend::Scalars::Cell(_));
+        if r.color_scalars.as_ref().is_some_and(|c| cell(c) != cell(&r.scalars)) {
             return Err(GpuError::Unsupported {
-                what: "colour by one field and opacity by another (color_field / opacity_field)".into(),
-                advice: "use --backend cpu for separate colour and opacity fields (the GPU backend draws one field)",
+                what: "a colour field and an opacity field of which one is point data and the other cell data".into(),
+                advice: "use --backend cpu for that pair (or average the cell field to the points)",
             });
         }
         Ok(())

@@ -39,10 +39,11 @@ struct Outcome {
 }
 
 // particle.rs: candidate. Candidate j of `cell` (scalars `sv` at its four vertices,
-// acceptance factor k, point indices t). The including shader defines
-// `weight_eval(s)` (the weight table) and `vertex(i)` (a point's homogeneous
+// acceptance factor k, point indices t; with `colored`, the colour field `cv` at its vertices,
+// which a drawn particle carries instead of the scalar: CellConsts::color). The including
+// shader defines `weight_eval(s)` (the weight table) and `vertex(i)` (a point's homogeneous
 // subpixel coordinates); positions are read only for accepted candidates.
-fn candidate(f: Frame, cell: u32, sv: vec4<f32>, k: f32, t: vec4<u32>, j: u32) -> Outcome {
+fn candidate(f: Frame, cell: u32, sv: vec4<f32>, colored: bool, cv: vec4<f32>, k: f32, t: vec4<u32>, j: u32) -> Outcome {
     let r = particle_words(f.seed, cell, f.ensemble, j);
     let b = fold(unit(r.x), unit(r.y), unit(r.z));
     let s = linear_at(sv.x, vec3<f32>(sv.y - sv.x, sv.z - sv.x, sv.w - sv.x), b);
@@ -65,7 +66,11 @@ fn candidate(f: Frame, cell: u32, sv: vec4<f32>, k: f32, t: vec4<u32>, j: u32) -
     }
     // fold.rs: subpixel_index.
     if (x >= 0.0 && x < f32(f.width) && y >= 0.0 && y < f32(f.height)) {
-        return Outcome(2u, u32(y) * f.width + u32(x), z, s);
+        var carried = s;
+        if (colored) {
+            carried = linear_at(cv.x, vec3<f32>(cv.y - cv.x, cv.z - cv.x, cv.w - cv.x), b);
+        }
+        return Outcome(2u, u32(y) * f.width + u32(x), z, carried);
     }
     return Outcome(1u, 0u, 0.0, 0.0);
 }

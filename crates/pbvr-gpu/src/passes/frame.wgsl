@@ -37,7 +37,16 @@ struct FrameParams {
     scale: f32,
     n_points: u32,
     n_cells: u32,
+    // 1, or 2 when each opacity value of the scalars buffer is followed by its colour value.
+    scal_stride: u32,
+    pad0: u32,
+    pad1: u32,
+    pad2: u32,
 }
+
+// vec4s per piece in the plan buffer: its 4 homogeneous vertices, its vertex scalars and its
+// vertex colour values (frame/mod.rs: GEOM_BYTES).
+const PIECE_VEC4S: u32 = 6u;
 
 // A dispatch group of base cells: its whole entries (one per base cell), then room for `cap`
 // pieces; `slot` indexes its counters. Its per-cell arrays (tetrahedra, cell info, cell

@@ -138,6 +138,11 @@ pub struct FrameParams {
     pub n_points: u32,
     /// Cells of the mesh.
     pub n_cells: u32,
+    /// Values per point (or cell) in the scalars buffer: 1, or 2 when a separate colour field
+    /// follows each opacity value (`color_field`).
+    pub scal_stride: u32,
+    /// Padding to 16 bytes.
+    pub pad: [u32; 3],
 }
 
 /// A dispatch group's uniform (frame.wgsl `GroupParams`).

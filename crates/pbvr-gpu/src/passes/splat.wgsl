@@ -123,20 +123,29 @@ fn splat_main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nw
         }
         var t: vec4<u32>;
         var sv: vec4<f32>;
+        var cv: vec4<f32>;
+        // Values per point or cell: 2 when each scalar is followed by its colour value.
+        let st = fp.scal_stride;
         if ((a.x & PIECE) != 0u) {
-            let g = geom + 5u * (a.x & ~PIECE);
+            let g = geom + PIECE_VEC4S * (a.x & ~PIECE);
             t = vec4<u32>(g, g + 1u, g + 2u, g + 3u) | vec4<u32>(PIECE);
             sv = bitcast<vec4<f32>>(plan[g + 4u]);
+            cv = bitcast<vec4<f32>>(plan[g + 5u]);
         } else {
             t = tets[a.x - gp.c0];
             if (fp.cell_scalars == 1u) {
-                sv = vec4<f32>(scal[a.x - gp.c0]);
+                let c = st * (a.x - gp.c0);
+                sv = vec4<f32>(scal[c]);
+                cv = vec4<f32>(scal[c + st - 1u]);
             } else {
-                sv = vec4<f32>(scal[t.x], scal[t.y], scal[t.z], scal[t.w]);
+                let q = st * t;
+                sv = vec4<f32>(scal[q.x], scal[q.y], scal[q.z], scal[q.w]);
+                let r = q + vec4<u32>(st - 1u);
+                cv = vec4<f32>(scal[r.x], scal[r.y], scal[r.z], scal[r.w]);
             }
         }
         let f = Frame(fp.seed, stream, fp.width, fp.height, fp.z_near, fp.density, fp.cx, fp.cy, fp.c);
-        let o = candidate(f, a.y, sv, bitcast<f32>(a.z), t, j - start);
+        let o = candidate(f, a.y, sv, st == 2u, cv, bitcast<f32>(a.z), t, j - start);
         if (o.kind == 0u) {
             continue;
         }

@@ -55,9 +55,16 @@ fn split_main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nw
     let tau = bitcast<f32>(b.y);
     let t = tets[c - gp.c0];
     let info = cellinfo[c - gp.c0];
-    var cs = vec4<f32>(scal[c - gp.c0]);
+    // The cell's vertex scalars and colour values (the same unless the scalars buffer holds a
+    // colour value after each scalar: fp.scal_stride 2).
+    let st = fp.scal_stride;
+    var cs = vec4<f32>(scal[st * (c - gp.c0)]);
+    var cc = vec4<f32>(scal[st * (c - gp.c0) + st - 1u]);
     if (fp.cell_scalars == 0u) {
-        cs = vec4<f32>(scal[t.x], scal[t.y], scal[t.z], scal[t.w]);
+        let q = st * t;
+        cs = vec4<f32>(scal[q.x], scal[q.y], scal[q.z], scal[q.w]);
+        let r = q + vec4<u32>(st - 1u);
+        cc = vec4<f32>(scal[r.x], scal[r.y], scal[r.z], scal[r.w]);
     }
     var stack: array<Node, STACK>;
     var sp = 1u;
@@ -100,17 +107,20 @@ fn split_main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nw
                 let at = gp.len + k;
                 plan[2u * at] = vec4<u32>(PIECE | k, info.y, bitcast<u32>(ea.y), n.id);
                 plan[2u * at + 1u] = vec4<u32>(ex.x, ex.y, 0u, 0u);
-                let g = 2u * (gp.len + gp.cap) + 5u * k;
+                let g = 2u * (gp.len + gp.cap) + PIECE_VEC4S * k;
                 for (var v = 0u; v < 4u; v++) {
                     plan[g + v] = bitcast<vec4<u32>>(h.v[v]);
                 }
                 // clip.rs: scalars_at (each vertex's weights times the cell's vertex scalars).
                 var sv: vec4<f32>;
+                var cv: vec4<f32>;
                 for (var v = 0u; v < 4u; v++) {
                     let w = n.s[v];
                     sv[v] = w.x * cs.x + w.y * cs.y + w.z * cs.z + w.w * cs.w;
+                    cv[v] = w.x * cc.x + w.y * cc.y + w.z * cc.z + w.w * cc.w;
                 }
                 plan[g + 4u] = bitcast<vec4<u32>>(sv);
+                plan[g + 5u] = bitcast<vec4<u32>>(cv);
             }
             continue;
         }
