@@ -192,3 +192,34 @@ fn the_keys_round_trip_and_name_their_errors() {
         assert!(e.contains(key), "{json}: {e}");
     }
 }
+
+/// Paper mode's kept particles carry the colour field: frames placed from the kept record
+/// equal generated ones, view after view, and a change of colour field records again (its
+/// picture is the fresh one, not the old field's colours).
+#[test]
+fn kept_particles_carry_the_colour_field() {
+    use pbvr_core::backend::CpuBackend;
+    use pbvr_core::Frame;
+    let mut mesh = rfa();
+    apply(&mut mesh, &vec![("cool".into(), "100 - temperature".into())]).unwrap();
+    let spec = SceneSpec::parse(
+        r#"{"field": "temperature", "color_field": "damage", "image": {"width": 96, "height": 64},
+            "pbvr": {"particles": 300000}}"#,
+        Path::new("."),
+    )
+    .unwrap();
+    let (scene, _) = spec.complete(&mesh, mesh.tets.len(), None).unwrap();
+    let mut kept = Frame::new(CpuBackend::default());
+    kept.reuse_paper_plan = true;
+    let mut fresh = Frame::new(CpuBackend::default().with_kept_particles(false));
+    fresh.reuse_paper_plan = true;
+    for (k, colour) in ["damage", "damage", "cool", "damage"].into_iter().enumerate() {
+        let mut s = scene.clone();
+        s.color_field = Some(colour.into());
+        s.camera = pbvr_core::bench::rotate(&scene.camera, 25.0 * k as f64).unwrap();
+        let (a, _) = kept.render(&mesh, &s).unwrap();
+        let (b, _) = fresh.render(&mesh, &s).unwrap();
+        assert!(same(&a, &b), "frame {k} ({colour}): kept particles differ from generated ones");
+    }
+    assert!(kept.backend().kept_bytes() > 0, "the kept path was not taken");
+}

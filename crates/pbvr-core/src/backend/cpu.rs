@@ -491,9 +491,10 @@ impl CpuBackend {
         // Paper mode, cached plan: place the kept particles, recording them first if need be.
         let plan = frame.host_plan()?;
         let id = (plan.id, frame.seed, ensemble);
-        // (Not with a separate colour field: kept particles carry the scalar that decided them.)
-        let paper =
-            self.keep && kept.is_some() && plan.mode == crate::scene::Mode::Paper && frame.color_scalars.is_none();
+        let paper = self.keep && kept.is_some() && plan.mode == crate::scene::Mode::Paper;
+        // A record carries one colour field: another one (or none) records again.
+        let color = kept::color_key(&sampler);
+        self.kept.retain(|k| k.0 != id || k.1.carries(color));
         if paper && !self.kept.iter().any(|k| k.0 == id) && !self.declined.contains(&id) {
             self.kept.retain(|k| k.0 .0 == plan.id);
             self.declined.retain(|k| k.0 == plan.id);

@@ -45,10 +45,14 @@ pub struct Kept {
     starts: Vec<u32>,
     /// Per particle: its barycentric weights (of vertices 1..3) in its cell.
     bary: Vec<[f32; 3]>,
-    /// Per particle: its scalar.
+    /// Per particle: the scalar it carries into the key (the colour field's value where the
+    /// scene colours by another field than its opacity).
     scalar: Vec<f32>,
     /// Candidates the particles were accepted from.
     candidates: u64,
+    /// The colour field the particles carry (its values' address and length), when it is
+    /// not the scalar: a record is reused only with the same one.
+    color: Option<(usize, usize)>,
 }
 
 /// One chunk's share of a record.
@@ -60,7 +64,19 @@ struct Part {
     scalar: Vec<f32>,
 }
 
+/// The identity of the sampler's colour field, when it has one.
+pub fn color_key(sampler: &Sampler) -> Option<(usize, usize)> {
+    sampler.color_scalars.map(|c| match c {
+        crate::prepare::Scalars::Point(v) | crate::prepare::Scalars::Cell(v) => (v.as_ptr() as usize, v.len()),
+    })
+}
+
 impl Kept {
+    /// Whether the record carries the colour field `color` ([`color_key`]).
+    pub fn carries(&self, color: Option<(usize, usize)>) -> bool {
+        self.color == color
+    }
+
     /// Bytes held.
     pub fn bytes(&self) -> u64 {
         self.bary.len() as u64 * PARTICLE_BYTES + self.cells.len() as u64 * RUN_BYTES
@@ -95,12 +111,14 @@ impl Kept {
                     if cell_end > at {
                         let cell = plan.cells[i];
                         let scalar = Linear::<f32>::new(sampler.scalars.at(sampler.mesh, cell as usize));
+                        let color = sampler.color_of(cell).map(Linear::<f32>::new);
                         let (word, k) = (plan.word(i), plan.accept[i]);
                         let before = part.bary.len();
                         for j in (at - offsets[i]) as u32..(cell_end - offsets[i]) as u32 {
                             if let Some((b, s)) = paper_accepted(sampler.seed, ensemble, word, &scalar, k, j, weight) {
                                 part.bary.push(b);
-                                part.scalar.push(s);
+                                // The value a drawn particle carries (CellConsts::color).
+                                part.scalar.push(color.as_ref().map_or(s, |c| c.at(b)));
                             }
                         }
                         let n = (part.bary.len() - before) as u32;
@@ -130,6 +148,7 @@ impl Kept {
             bary: Vec::with_capacity(particles),
             scalar: Vec::with_capacity(particles),
             candidates: total,
+            color: color_key(sampler),
         };
         let mut at = 0u32;
         for p in parts {
