@@ -192,7 +192,8 @@ impl Writer {
                 std::fs::rename(&part, &path).map_err(|e| Error::Io { path: path.clone(), source: e })
             }
             Writer::Mp4 { mut child, part, path, .. } => {
-                drop(child.stdin.take());
+                // Closing ffmpeg's input ends the stream: it finishes the file.
+                child.stdin = None;
                 let out = child.wait_with_output().map_err(|e| Error::Refused(format!("ffmpeg: {e}")))?;
                 if !out.status.success() {
                     let _ = std::fs::remove_file(&part);

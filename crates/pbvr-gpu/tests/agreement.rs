@@ -225,7 +225,9 @@ fn separate_colour_and_opacity_fields_agree() {
     let mut gpu = backend(None);
     compare(&mut gpu, &mesh, &scene, "block, cell colour and cell opacity fields");
     scene.field = "marschner_lobb".into();
-    let e = render_scene(&mut gpu, &mesh, &scene).err().expect("a point opacity field with a cell colour field");
+    let Err(e) = render_scene(&mut gpu, &mesh, &scene) else {
+        panic!("a point opacity field with a cell colour field was drawn");
+    };
     assert!(e.to_string().contains("--backend cpu"), "{e}");
 }
 
