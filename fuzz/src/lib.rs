@@ -143,7 +143,12 @@ pub fn scene(data: &[u8]) {
         Ok(s) => s,
         Err(e) => return check_error(&e),
     };
-    let mesh = small_mesh();
+    // Derived fields are added to (a copy of) the mesh first, as every front end does.
+    let mut owned = small_mesh().clone();
+    if let Err(e) = pbvr_core::derive::apply(&mut owned, &spec.derived_fields) {
+        return check_error(&e);
+    }
+    let mesh = &owned;
     let (s, _taken) = match spec.complete(mesh, mesh.tets.len(), None) {
         Ok(s) => s,
         Err(e) => return check_error(&e),

@@ -182,10 +182,18 @@ fn tokens(text: &str) -> std::result::Result<Vec<(Tok, usize)>, ParseError> {
     Ok(out)
 }
 
+/// Most tokens in an expression (a field's formula is far shorter; bounds the tree's depth,
+/// which parsing and evaluation recurse through).
+pub const MAX_TOKENS: usize = 1000;
+
+/// Most levels of parentheses, calls and unary signs inside one another.
+pub const MAX_NESTING: usize = 64;
+
 struct Parser {
     toks: Vec<(Tok, usize)>,
     pos: usize,
     end: usize,
+    depth: usize,
 }
 
 impl Parser {
@@ -245,15 +253,27 @@ impl Parser {
         }
     }
 
+    /// One level deeper (parentheses, a call, a unary sign), refused past [`MAX_NESTING`].
+    fn deeper(&mut self) -> std::result::Result<(), ParseError> {
+        self.depth += 1;
+        if self.depth > MAX_NESTING {
+            return self.err(format!("nested more than {MAX_NESTING} levels deep"));
+        }
+        Ok(())
+    }
+
     /// unary := ('-' | '+') unary | power
     fn unary(&mut self) -> std::result::Result<Expr, ParseError> {
-        if self.eat('-') {
-            return Ok(Expr::Neg(Box::new(self.unary()?)));
-        }
-        if self.eat('+') {
-            return self.unary();
-        }
-        self.power()
+        let neg = match self.peek() {
+            Some(Tok::Op('-')) => true,
+            Some(Tok::Op('+')) => false,
+            _ => return self.power(),
+        };
+        self.pos += 1;
+        self.deeper()?;
+        let e = self.unary()?;
+        self.depth -= 1;
+        Ok(if neg { Expr::Neg(Box::new(e)) } else { e })
     }
 
     /// power := primary ('^' unary)?   (right-associative, above the unary minus)
@@ -286,6 +306,7 @@ impl Parser {
                     });
                 };
                 let mut args = Vec::new();
+                self.deeper()?;
                 if !self.eat(')') {
                     loop {
                         args.push(self.sum()?);
@@ -297,6 +318,7 @@ impl Parser {
                         }
                     }
                 }
+                self.depth -= 1;
                 if args.len() < lo || args.len() > hi {
                     let want = match (lo, hi) {
                         (l, h) if l == h => format!("{l}"),
@@ -312,7 +334,9 @@ impl Parser {
             }
             Some(Tok::Op('(')) => {
                 self.pos += 1;
+                self.deeper()?;
                 let e = self.sum()?;
+                self.depth -= 1;
                 if !self.eat(')') {
                     return self
                         .err(format!("expected ')' to close the '(' at character {at}, found {}", self.found()));
@@ -327,8 +351,11 @@ impl Parser {
 /// Parses an expression (see the module's documentation for the language).
 pub fn parse(text: &str) -> std::result::Result<Expr, ParseError> {
     let toks = tokens(text)?;
+    if let Some(&(_, at)) = toks.get(MAX_TOKENS) {
+        return Err(ParseError { at, message: format!("more than {MAX_TOKENS} numbers, names and operators") });
+    }
     let end = text.chars().count() + 1;
-    let mut p = Parser { toks, pos: 0, end };
+    let mut p = Parser { toks, pos: 0, end, depth: 0 };
     let e = p.sum()?;
     if p.pos < p.toks.len() {
         return p.err(format!("expected an operator or the end, found {}", p.found()));
@@ -722,6 +749,11 @@ mod tests {
             ("1 * * 2", 5, "expected a number"),
             ("ä + *", 5, "expected a number"),
         ];
+        let deep = format!("{}1{}", "(".repeat(100), ")".repeat(100));
+        assert!(parse(&deep).unwrap_err().message.contains("nested more than"));
+        assert!(parse(&"-".repeat(100)).unwrap_err().message.contains("nested more than"));
+        assert!(parse(&vec!["1"; 600].join("+")).unwrap_err().message.contains("more than 1000"));
+        assert_eq!(eval(&format!("{}1{}", "(".repeat(60), ")".repeat(60))), 1.0);
         for (text, at, msg) in cases {
             let e = parse(text).unwrap_err();
             assert_eq!(e.at, at, "{text}: {e:?}");
