@@ -4,27 +4,11 @@
 //! hand; a series plays its steps across the frames; a bad output name and a missing field are
 //! refused before anything is drawn.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
 
-const DATA: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/datasets");
-
-fn pbvr(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_pbvr")).args(args).output().expect("run pbvr")
-}
-
-fn ok(args: &[&str]) -> String {
-    let o = pbvr(args);
-    assert!(o.status.success(), "pbvr {args:?}: {}", String::from_utf8_lossy(&o.stderr));
-    String::from_utf8(o.stdout).unwrap()
-}
-
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("pbvr-movie-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
+mod common;
+use common::{ok, pbvr, tmp, DATA};
 
 /// (frames, width, height) of a video's first stream, as ffprobe decodes it.
 fn probe(path: &Path) -> (u64, u64, u64) {
@@ -45,7 +29,7 @@ fn probe(path: &Path) -> (u64, u64, u64) {
 fn fighter_orbit_as_gif_and_mp4() {
     let fighter = format!("{DATA}/fighter.vtu");
     assert!(Path::new(&fighter).is_file(), "test data missing: {fighter}");
-    let d = tmp("fighter");
+    let d = tmp("movie-fighter");
     for name in ["orbit.gif", "orbit.mp4"] {
         let out = d.join(name);
         let json = ok(&[
@@ -72,7 +56,7 @@ fn fighter_orbit_as_gif_and_mp4() {
 #[test]
 fn an_orbit_frame_is_the_render_of_the_turned_camera() {
     let rfa = format!("{DATA}/rfa.vtu");
-    let d = tmp("frames");
+    let d = tmp("movie-frames");
     let scene = d.join("scene.json");
     let frames = d.join("frames/");
     ok(&[
@@ -129,7 +113,7 @@ fn an_orbit_frame_is_the_render_of_the_turned_camera() {
 #[test]
 fn a_series_plays_across_the_frames() {
     let pvd = format!("{DATA}/fixtures/cube_series.pvd");
-    let d = tmp("series");
+    let d = tmp("movie-series");
     let out = d.join("s.gif");
     let json = ok(&["movie", &pvd, "-o", out.to_str().unwrap(), "--frames", "6", "--size", "64x48", "--json"]);
     let v: serde_json::Value = serde_json::from_str(json.trim()).unwrap();

@@ -4,27 +4,10 @@
 //! `t=VALUE` pick one step; a missing pattern, a step out of range and a time no step has are
 //! refused.
 
-use std::path::{Path, PathBuf};
-use std::process::Command;
+use std::path::Path;
 
-const DATA: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/datasets");
-
-fn pbvr(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_pbvr")).args(args).output().expect("run pbvr")
-}
-
-fn ok(args: &[&str]) -> String {
-    let o = pbvr(args);
-    assert!(o.status.success(), "pbvr {args:?}: {}", String::from_utf8_lossy(&o.stderr));
-    String::from_utf8(o.stdout).unwrap()
-}
-
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("pbvr-series-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
+mod common;
+use common::{ok, pbvr, tmp, DATA};
 
 fn within_2(a: &Path, b: &Path) -> f64 {
     let v: serde_json::Value =
@@ -44,7 +27,7 @@ fn every_step_at_the_union_of_the_ranges() {
         lo = lo.min(v["fields"][0]["min"].as_f64().unwrap());
         hi = hi.max(v["fields"][0]["max"].as_f64().unwrap());
     }
-    let d = tmp("all");
+    let d = tmp("series-all");
     let pattern = d.join("step_%03d.png");
     let scene = d.join("scene.json");
     let out = ok(&[
@@ -91,7 +74,7 @@ fn every_step_at_the_union_of_the_ranges() {
 #[test]
 fn one_step_by_index_or_time_and_clear_refusals() {
     let pvd = format!("{DATA}/fixtures/cube_series.pvd");
-    let d = tmp("one");
+    let d = tmp("series-one");
     let pattern = d.join("s_%d.png");
     ok(&["render", &pvd, "-o", pattern.to_str().unwrap(), "--time", "t=0.5", "--size", "64x48"]);
     assert!(d.join("s_1.png").is_file() && !d.join("s_0.png").exists());

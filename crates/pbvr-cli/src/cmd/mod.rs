@@ -5,6 +5,7 @@ pub mod bench;
 pub mod compare;
 pub mod converge;
 pub mod demo;
+pub mod fields;
 pub mod frames;
 pub mod generate;
 pub mod gpu;

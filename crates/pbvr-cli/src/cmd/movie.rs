@@ -35,18 +35,8 @@ pub struct Args {
     /// Frames per second of the GIF or MP4.
     #[arg(long, default_value_t = 12.0)]
     fps: f64,
-    /// Field to draw (overrides the scene's).
-    #[arg(long)]
-    field: Option<String>,
-    /// Colour by this field (the scene's `color_field`).
-    #[arg(long, value_name = "NAME")]
-    color_field: Option<String>,
-    /// Take the opacity from this field (the scene's `opacity_field`).
-    #[arg(long, value_name = "NAME")]
-    opacity_field: Option<String>,
-    /// A derived field NAME=EXPRESSION (repeatable; docs/scene.md).
-    #[arg(long, value_name = "NAME=EXPR")]
-    derive: Vec<String>,
+    #[command(flatten)]
+    fields: crate::cmd::fields::FieldArgs,
     /// A series' transfer-function range when the scene gives none: `first` (step 0's) or
     /// `all` (the union over every step, which replaces the scene's range too).
     #[arg(long, value_parser = ["first", "all"], default_value = "first")]
@@ -70,11 +60,7 @@ pub fn run(a: Args) -> Result<()> {
     }
     let is_scene = a.scene.extension().is_some_and(|e| e.eq_ignore_ascii_case("json"));
     let mut spec = if is_scene { SceneSpec::load(&a.scene)? } else { SceneSpec::bare(&a.scene) };
-    if let Some(f) = &a.field {
-        spec.field = Some(f.clone());
-    }
-    crate::cmd::render::add_derived(&mut spec, &a.derive)?;
-    crate::cmd::render::set_fields(&mut spec, a.color_field.as_deref(), a.opacity_field.as_deref());
+    a.fields.apply(&mut spec)?;
     a.overrides.apply_settings(&mut spec.pbvr)?;
     let size = a.overrides.size()?;
     let mesh_path = spec.mesh.clone().context("scene: key 'mesh': missing")?;

@@ -25,20 +25,8 @@ pub struct Args {
     /// Output PNG (written atomically; the format and folder are checked first).
     #[arg(short, long)]
     output: PathBuf,
-    /// Field to draw (overrides the scene's; default: the first point field).
-    /// Vector fields give NAME_magnitude and NAME_0.. (ParaView's NAME_Magnitude, NAME_X.. too).
-    #[arg(long)]
-    field: Option<String>,
-    /// Colour by this field (the scene's `color_field`; the opacity stays with `--field`'s).
-    #[arg(long, value_name = "NAME")]
-    color_field: Option<String>,
-    /// Take the opacity (where particles are) from this field (the scene's `opacity_field`).
-    #[arg(long, value_name = "NAME")]
-    opacity_field: Option<String>,
-    /// A derived field NAME=EXPRESSION (repeatable; added to the scene's `derived_fields`,
-    /// replacing one of the same name): draw it with `--field NAME`.
-    #[arg(long, value_name = "NAME=EXPR")]
-    derive: Vec<String>,
+    #[command(flatten)]
+    fields: crate::cmd::fields::FieldArgs,
     /// Write the complete scene that was rendered (every default filled in) to FILE.json.
     #[arg(long, value_name = "FILE.json")]
     save_scene: Option<PathBuf>,
@@ -356,30 +344,6 @@ fn warn_if_empty(mesh: &Mesh, scene: &Scene, pic: &pbvr_core::Picture, cells: Op
     }
 }
 
-/// `--color-field` and `--opacity-field` into the scene (a scene's range and points stay in
-/// the units it gives them: a colour field of other units wants its range too).
-pub fn set_fields(spec: &mut SceneSpec, color: Option<&str>, opacity: Option<&str>) {
-    if let Some(c) = color {
-        spec.color_field = Some(c.to_string());
-    }
-    if let Some(o) = opacity {
-        spec.opacity_field = Some(o.to_string());
-    }
-}
-
-/// Adds `--derive NAME=EXPR` arguments to the scene's derived fields (one of the same name
-/// is replaced), checking their syntax.
-pub fn add_derived(spec: &mut SceneSpec, args: &[String]) -> Result<()> {
-    for d in args {
-        let (name, text) = pbvr_core::derive::parse_assignment(d)?;
-        pbvr_core::derive::parse(&text)
-            .map_err(|p| anyhow::anyhow!("scene: key 'derived_fields.{name}': at character {}: {}", p.at, p.message))?;
-        spec.derived_fields.retain(|(n, _)| n != &name);
-        spec.derived_fields.push((name, text));
-    }
-    Ok(())
-}
-
 /// Whether `path` is a scene file (JSON) rather than a mesh: by extension, else by content.
 fn is_scene_file(path: &Path) -> Result<bool> {
     let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
@@ -415,11 +379,7 @@ pub fn run(a: Args) -> Result<()> {
         pbvr_core::io::check_output(s, &["json"])?;
     }
     let mut spec = if is_scene_file(&a.scene)? { SceneSpec::load(&a.scene)? } else { SceneSpec::bare(&a.scene) };
-    if let Some(f) = &a.field {
-        spec.field = Some(f.clone());
-    }
-    add_derived(&mut spec, &a.derive)?;
-    set_fields(&mut spec, a.color_field.as_deref(), a.opacity_field.as_deref());
+    a.fields.apply(&mut spec)?;
     a.overrides.apply_settings(&mut spec.pbvr)?;
     let size = a.overrides.size()?;
     if a.mpi {
