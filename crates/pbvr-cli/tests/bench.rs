@@ -196,3 +196,34 @@ fn gpu_bench_counts_one_submission_and_one_wait_per_frame() {
         assert!(v["particles_per_frame"]["drawn"].as_f64().unwrap() > 0.0, "{mode}: nothing drawn");
     }
 }
+
+/// A bare mesh is benched with ParaView's defaults, as `pbvr render` takes it: the same
+/// drawn particles as the render of the same bare mesh at the same size.
+#[test]
+fn bench_takes_a_bare_mesh() {
+    let mesh = format!("{SCENES}/../datasets/rfa.vtu");
+    let o = pbvr(&[
+        "bench",
+        &mesh,
+        "--frames",
+        "1",
+        "--warmup",
+        "0",
+        "--degrees",
+        "0",
+        "--json",
+        "--size",
+        "120x90",
+        "--no-roofline",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let out = std::env::temp_dir().join(format!("pbvr-bench-bare-{}.png", std::process::id()));
+    let r = pbvr(&["render", &mesh, "-o", out.to_str().unwrap(), "--size", "120x90", "--json"]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let rv: serde_json::Value = serde_json::from_slice(&r.stdout).unwrap();
+    assert!(v["frame_ms"]["median"].as_f64().unwrap() > 0.0);
+    let n = |x: &serde_json::Value| x.as_f64().unwrap();
+    assert_eq!(n(&v["particles_per_frame"]["candidates"]), n(&rv["candidates"]));
+    assert_eq!(n(&v["particles_per_frame"]["drawn"]), n(&rv["drawn"]));
+}

@@ -7,6 +7,7 @@
 use anyhow::{bail, Result};
 use pbvr_core::backend::{Backend, SplatKind};
 use pbvr_core::bench;
+use pbvr_core::scene::SceneSpec;
 use pbvr_core::{Control, Frame, Picture, RenderStats, Scene};
 use serde_json::{json, Value};
 use std::path::PathBuf;
@@ -15,7 +16,8 @@ use std::time::Instant;
 /// Arguments of `pbvr bench`.
 #[derive(clap::Args)]
 pub struct Args {
-    /// Scene file (docs/scene.md).
+    /// Scene file (docs/scene.md), or a mesh file to bench with ParaView's defaults as
+    /// `pbvr render` takes it (a partial scene's missing blocks take them too).
     scene: PathBuf,
     /// Timed frames.
     #[arg(long, default_value_t = 10)]
@@ -62,13 +64,20 @@ pub fn run(a: Args) -> Result<()> {
     if !a.degrees.is_finite() {
         bail!("--degrees must be finite");
     }
-    let mut scene = Scene::load(&a.scene)?;
-    a.overrides.apply(&mut scene)?;
+    let mut spec = match crate::cmd::render::is_scene_file(&a.scene)? {
+        true => SceneSpec::load(&a.scene)?,
+        false => SceneSpec::bare(&a.scene),
+    };
+    a.overrides.apply_settings(&mut spec.pbvr)?;
+    let size = a.overrides.size()?;
     let kind = if a.splat == "atomic" { SplatKind::Atomic } else { SplatKind::Binned };
     let t = Instant::now();
-    let mut loaded = crate::cmd::info::load_with_bar(scene.mesh_path()?)?;
-    pbvr_core::derive::apply(&mut loaded.mesh, &scene.derived_fields)?;
+    let mesh_path = spec.mesh.clone().ok_or_else(|| anyhow::anyhow!("scene: key 'mesh': missing"))?;
+    let mut loaded = crate::cmd::info::load_with_bar(&mesh_path)?;
+    pbvr_core::derive::apply(&mut loaded.mesh, &spec.derived_fields)?;
     let load_ms = t.elapsed().as_secs_f64() * 1e3;
+    let cells_in_file: usize = loaded.report.cells_in.values().sum();
+    let (scene, _taken) = spec.complete(&loaded.mesh, cells_in_file, size)?;
     let mesh = &loaded.mesh;
     let threads = a.overrides.threads;
     let pool = match threads {

@@ -58,7 +58,7 @@ pub fn run(a: Args) -> Result<()> {
     if let Some(s) = &a.save_scene {
         pbvr_core::io::check_output(s, &["json"])?;
     }
-    let is_scene = a.scene.extension().is_some_and(|e| e.eq_ignore_ascii_case("json"));
+    let is_scene = crate::cmd::render::is_scene_file(&a.scene)?;
     let mut spec = if is_scene { SceneSpec::load(&a.scene)? } else { SceneSpec::bare(&a.scene) };
     a.fields.apply(&mut spec)?;
     a.overrides.apply_settings(&mut spec.pbvr)?;

@@ -345,7 +345,7 @@ fn warn_if_empty(mesh: &Mesh, scene: &Scene, pic: &pbvr_core::Picture, cells: Op
 }
 
 /// Whether `path` is a scene file (JSON) rather than a mesh: by extension, else by content.
-fn is_scene_file(path: &Path) -> Result<bool> {
+pub(crate) fn is_scene_file(path: &Path) -> Result<bool> {
     let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
     if ext == "json" {
         return Ok(true);
