@@ -223,3 +223,45 @@ fn kept_particles_carry_the_colour_field() {
     }
     assert!(kept.backend().kept_bytes() > 0, "the kept path was not taken");
 }
+
+/// Lowest PSNR accepted at 16 ensembles for rfa_small coloured by its damage field at 120 × 80
+/// (measured 26.3 / 32.2 / 38.0 dB at 1 / 4 / 16 ensembles; the one-field scene: 36.3 dB at 16).
+const PSNR_BOUND_16: f64 = 35.0;
+
+/// Physical mode with a separate colour field converges to the ray caster of the same scene
+/// on a real mesh: rfa_small coloured by `damage`, opacity by temperature; PSNR rises 1 < 4 < 16
+/// ensembles and clears [`PSNR_BOUND_16`].
+#[test]
+fn physical_mode_converges_with_a_separate_colour_field() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/scenes/rfa_small.json");
+    let mut s = Scene::load(&dir).unwrap();
+    let mesh = pbvr_core::load(s.mesh_path().unwrap()).unwrap().mesh;
+    let c = s.camera;
+    s.camera = Camera::new(c.position, c.focal_point, c.view_up, c.projection, 120, 80).unwrap();
+    s.pbvr.mode = Some(Mode::Physical);
+    s.pbvr.particles = None;
+    s.color_field = Some("damage".into());
+    let d = mesh.field("damage").unwrap();
+    let t = &s.transfer_function;
+    s.transfer_function = TransferFunction::new(
+        [d.min, d.max],
+        vec![(d.min, [0.1, 0.3, 0.9]), (0.5 * (d.min + d.max), [0.95, 0.9, 0.3]), (d.max, [0.9, 0.1, 0.1])],
+        t.opacity_points.clone(),
+        t.unit_distance,
+    )
+    .unwrap();
+    let rgb8 = |p: &Picture| pbvr_core::compare::Rgb8 { width: p.width, height: p.height, data: p.to_rgb8() };
+    let reference = rgb8(&raycast::render(&mesh, &s).unwrap().0);
+    let p: Vec<f64> = [1u32, 4, 16]
+        .iter()
+        .map(|&e| {
+            let mut t = s.clone();
+            t.pbvr.ensembles = e;
+            let pic = render(&mesh, &t, &RenderOptions::default()).unwrap().0;
+            pbvr_core::compare::compare(&rgb8(&pic), &reference).unwrap().psnr
+        })
+        .collect();
+    eprintln!("separate colour field: PSNR at 1, 4, 16 ensembles {p:.2?} dB");
+    assert!(p[0] < p[1] && p[1] < p[2], "PSNR must rise with ensembles: {p:?}");
+    assert!(p[2] > PSNR_BOUND_16, "PSNR at 16 ensembles {:.2} dB below {PSNR_BOUND_16} dB", p[2]);
+}
