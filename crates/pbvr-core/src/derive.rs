@@ -502,13 +502,18 @@ fn key(name: &str) -> String {
     format!("derived_fields.{name}")
 }
 
+/// An error of derived field `name`: `scene: derived_fields.NAME: MESSAGE`.
+pub fn derived_err(name: &str, message: impl Into<String>) -> Error {
+    Error::Derived { key: key(name), message: message.into() }
+}
+
 /// Checks a derived field's name: not empty, and not a loaded field's.
 fn check_name(mesh: &Mesh, name: &str) -> Result<()> {
     if name.trim().is_empty() {
         return Err(Error::scene("derived_fields", "a derived field needs a name"));
     }
     if mesh.fields.iter().any(|f| f.name == name && f.expression.is_none()) {
-        return Err(Error::scene(&key(name), "the mesh already has a field of this name (choose another)"));
+        return Err(derived_err(name, "the mesh already has a field of this name (choose another)"));
     }
     Ok(())
 }
@@ -518,9 +523,9 @@ fn check_name(mesh: &Mesh, name: &str) -> Result<()> {
 fn ordered(derived: &DerivedFields) -> Result<Vec<(&str, Expr)>> {
     let mut parsed: BTreeMap<&str, Expr> = BTreeMap::new();
     for (name, text) in derived {
-        let e = parse(text).map_err(|p| Error::scene(&key(name), format!("at character {}: {}", p.at, p.message)))?;
+        let e = parse(text).map_err(|p| derived_err(name, format!("at character {}: {}", p.at, p.message)))?;
         if parsed.insert(name.as_str(), e).is_some() {
-            return Err(Error::scene(&key(name), "given twice"));
+            return Err(derived_err(name, "given twice"));
         }
     }
     let mut out = Vec::new();
@@ -539,7 +544,7 @@ fn ordered(derived: &DerivedFields) -> Result<Vec<(&str, Expr)>> {
                 let start = path.iter().position(|&p| p == name).unwrap_or(0);
                 let mut cycle: Vec<&str> = path[start..].to_vec();
                 cycle.push(name);
-                return Err(Error::scene(&key(name), format!("refers to itself: {}", cycle.join(" -> "))));
+                return Err(derived_err(name, format!("refers to itself: {}", cycle.join(" -> "))));
             }
             _ => {}
         }
@@ -580,16 +585,16 @@ pub fn evaluate(mesh: &Mesh, name: &str, text: &str, e: &Expr) -> Result<Field> 
             Ok(f) => f,
             Err(_) if n == "pi" || n == "e" => continue,
             Err(Error::MissingField { available, .. }) => {
-                return Err(Error::scene(
-                    &key(name),
+                return Err(derived_err(
+                    name,
                     format!("at character {at}: no field named '{n}' (available: {available}; constants: pi, e)"),
                 ))
             }
             Err(other) => return Err(other),
         };
         if f.components != 1 {
-            return Err(Error::scene(
-                &key(name),
+            return Err(derived_err(
+                name,
                 format!(
                     "at character {at}: '{n}' has {} components; use one of them ({n}_X, …) or {n}_magnitude",
                     f.components

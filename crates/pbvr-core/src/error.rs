@@ -50,6 +50,16 @@ pub enum Error {
         /// What is wrong.
         message: String,
     },
+    /// A derived field of a scene is wrong (docs/scene.md, "Derived fields"): `key` is
+    /// `derived_fields.NAME`, and the message starts with `at character N:` where the
+    /// expression is at fault there (`scene: derived_fields.q: at character 14: …`).
+    #[error("scene: {key}: {message}")]
+    Derived {
+        /// `derived_fields.NAME`.
+        key: String,
+        /// What is wrong (and where).
+        message: String,
+    },
     /// A request the renderer refuses (absurd budget, non-finite field values, ...).
     #[error("refused: {0}")]
     Refused(String),

@@ -82,12 +82,12 @@ fn vector_components_and_cells() {
 fn bad_expressions_name_the_key_and_the_position() {
     let m = rfa();
     let cases: &[(&str, &str, &str)] = &[
-        ("q", "0.5 * (p - 3))", "'derived_fields.q': at character 14"),
-        ("q", "temperature +", "'derived_fields.q': at character 14"),
-        ("q", "temperature + tempreature", "'derived_fields.q': at character 15: no field named 'tempreature'"),
-        ("q", "sqr(damage)", "'derived_fields.q': at character 1: unknown function 'sqr'"),
-        ("temperature", "1", "'derived_fields.temperature': the mesh already has a field"),
-        ("a", "a + 1", "'derived_fields.a': refers to itself: a -> a"),
+        ("q", "0.5 * (p - 3))", "derived_fields.q: at character 14"),
+        ("q", "temperature +", "derived_fields.q: at character 14"),
+        ("q", "temperature + tempreature", "derived_fields.q: at character 15: no field named 'tempreature'"),
+        ("q", "sqr(damage)", "derived_fields.q: at character 1: unknown function 'sqr'"),
+        ("temperature", "1", "derived_fields.temperature: the mesh already has a field"),
+        ("a", "a + 1", "derived_fields.a: refers to itself: a -> a"),
     ];
     for (name, text, want) in cases {
         let mut mm = m.clone();
@@ -96,9 +96,9 @@ fn bad_expressions_name_the_key_and_the_position() {
     }
     // In a scene file the syntax is checked when it is parsed, before any mesh is read.
     let e = SceneSpec::parse(r#"{"derived_fields": {"q": "1 + * 2"}}"#, Path::new(".")).unwrap_err().to_string();
-    assert!(e.contains("'derived_fields.q': at character 5"), "{e}");
+    assert!(e.contains("derived_fields.q: at character 5"), "{e}");
     let e = SceneSpec::parse(r#"{"derived_fields": {"q": [1]}}"#, Path::new(".")).unwrap_err().to_string();
-    assert!(e.contains("'derived_fields.q'"), "{e}");
+    assert!(e.contains("derived_fields.q:"), "{e}");
 }
 
 #[test]

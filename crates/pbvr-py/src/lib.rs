@@ -54,7 +54,7 @@ fn err(e: pbvr_core::Error) -> PyErr {
         E::Parse { .. } => ParseError::new_err(msg),
         E::Invalid(_) => InvalidMeshError::new_err(msg),
         E::MissingField { .. } => FieldError::new_err(msg),
-        E::Scene { .. } => SceneError::new_err(msg),
+        E::Scene { .. } | E::Derived { .. } => SceneError::new_err(msg),
         E::Refused(_) => RefusedError::new_err(msg),
         E::Cancelled => PyKeyboardInterrupt::new_err("render cancelled"),
         E::Backend { .. } => BackendError::new_err(msg),

@@ -175,7 +175,7 @@ fn volumes_switch_to_their_own_picture() {
 fn a_derived_field_is_drawn_and_saved() {
     let mut s = session(1e3);
     let bad = s.set_derived_fields(vec![("q".into(), "temperature * ".into())]).unwrap_err();
-    assert!(format!("{bad:#}").contains("derived_fields.q': at character 15"), "{bad:#}");
+    assert!(format!("{bad:#}").contains("derived_fields.q: at character 15"), "{bad:#}");
     assert!(s.scene.derived_fields.is_empty() && s.mesh().fields.iter().all(|f| f.name != "q"));
     s.set_derived_fields(vec![("cool".into(), "137 - temperature".into())]).unwrap();
     let f = s.mesh().field("cool").unwrap();

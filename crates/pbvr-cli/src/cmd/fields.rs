@@ -39,9 +39,8 @@ impl FieldArgs {
         }
         for d in &self.derive {
             let (name, text) = pbvr_core::derive::parse_assignment(d)?;
-            pbvr_core::derive::parse(&text).map_err(|p| {
-                anyhow::anyhow!("scene: key 'derived_fields.{name}': at character {}: {}", p.at, p.message)
-            })?;
+            pbvr_core::derive::parse(&text)
+                .map_err(|p| pbvr_core::derive::derived_err(&name, format!("at character {}: {}", p.at, p.message)))?;
             spec.derived_fields.retain(|(n, _)| n != &name);
             spec.derived_fields.push((name, text));
         }

@@ -390,23 +390,21 @@ impl SceneSpec {
                 let m = obj(v, "derived_fields")?;
                 let mut out = Vec::new();
                 for (name, e) in m {
-                    let k = format!("derived_fields.{name}");
                     let text = match e {
                         Value::String(t) => t.clone(),
                         Value::Number(n) => n.to_string(),
                         _ => {
-                            return Err(Error::scene(
-                                &k,
-                                format!("must be an expression (a string) or a number, got {e}"),
-                            ))
+                            let m = format!("must be an expression (a string) or a number, got {e}");
+                            return Err(crate::derive::derived_err(name, m));
                         }
                     };
                     if name.trim().is_empty() {
                         return Err(Error::scene("derived_fields", "a derived field needs a name"));
                     }
                     // Syntax is checked now, so a bad expression is named before any load.
-                    crate::derive::parse(&text)
-                        .map_err(|p| Error::scene(&k, format!("at character {}: {}", p.at, p.message)))?;
+                    crate::derive::parse(&text).map_err(|p| {
+                        crate::derive::derived_err(name, format!("at character {}: {}", p.at, p.message))
+                    })?;
                     out.push((name.clone(), text));
                 }
                 out
