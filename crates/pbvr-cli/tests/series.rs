@@ -28,7 +28,8 @@ fn every_step_at_the_union_of_the_ranges() {
         hi = hi.max(v["fields"][0]["max"].as_f64().unwrap());
     }
     let d = tmp("series-all");
-    let pattern = d.join("step_%03d.png");
+    // The pattern's folder is made when missing.
+    let pattern = d.join("frames/step_%03d.png");
     let scene = d.join("scene.json");
     let out = ok(&[
         "render",
@@ -54,7 +55,7 @@ fn every_step_at_the_union_of_the_ranges() {
     let saved: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&scene).unwrap()).unwrap();
     assert_eq!(saved["transfer_function"]["range"], serde_json::json!([lo, hi]));
     for (i, s) in steps.iter().enumerate() {
-        let png = d.join(format!("step_{i:03}.png"));
+        let png = d.join(format!("frames/step_{i:03}.png"));
         assert!(png.is_file(), "{} missing", png.display());
         assert_eq!(v["steps"][i]["step"], i);
         // The same scene on the step's own file, rendered on its own.
@@ -68,7 +69,7 @@ fn every_step_at_the_union_of_the_ranges() {
         assert!(w >= 0.99, "step {i}: {w} of pixels within 2/255");
     }
     // The steps differ (the field grows): not one picture three times.
-    assert!(within_2(&d.join("step_000.png"), &d.join("step_002.png")) < 0.99);
+    assert!(within_2(&d.join("frames/step_000.png"), &d.join("frames/step_002.png")) < 0.99);
 }
 
 #[test]

@@ -103,6 +103,28 @@ pub fn output_name(pattern: &Path, index: usize) -> PathBuf {
     }
 }
 
+/// Checks the output names of steps `chosen` from `pattern` (PNG; several steps need a
+/// pattern) and makes the pattern's folder when it is missing (a series writes many files, as
+/// a movie's folder does).
+pub fn prepare_outputs(pattern: &Path, chosen: &[usize]) -> Result<()> {
+    if chosen.len() > 1 && !has_pattern(pattern) {
+        return Err(Error::Refused(format!(
+            "-o {}: {} steps need a name pattern with the step number, e.g. frames/step_%04d.png",
+            pattern.display(),
+            chosen.len()
+        )));
+    }
+    if has_pattern(pattern) {
+        if let Some(dir) = pattern.parent().filter(|d| !d.as_os_str().is_empty() && !d.is_dir()) {
+            std::fs::create_dir_all(dir).map_err(|e| Error::Io { path: dir.to_path_buf(), source: e })?;
+        }
+    }
+    for &i in chosen {
+        crate::io::check_output(&output_name(pattern, i), &["png"])?;
+    }
+    Ok(())
+}
+
 /// Loads step file `path` with `derived` applied.
 pub fn load_step(path: &Path, derived: &DerivedFields) -> Result<Loaded> {
     let mut l = crate::io::load(path)?;

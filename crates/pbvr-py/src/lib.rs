@@ -935,16 +935,7 @@ fn _render_series(
             pbvr_core::Error::Refused(format!("{}: not a series (a .pvd); use render_scene", path.display()))
         })?;
         let chosen = which.select(&steps.iter().map(|s| s.0).collect::<Vec<_>>())?;
-        if chosen.len() > 1 && !series::has_pattern(&output) {
-            return Err(pbvr_core::Error::Refused(format!(
-                "{}: {} steps need a name pattern with the step number, e.g. frames/step_%04d.png",
-                output.display(),
-                chosen.len()
-            )));
-        }
-        for &i in &chosen {
-            pbvr_core::io::check_output(&series::output_name(&output, i), &["png"])?;
-        }
+        series::prepare_outputs(&output, &chosen)?;
         let s = Series::new(spec, first, steps, which, range_all, size, &|_| {})?;
         let scene = s.scene.clone();
         let mut written = Vec::new();

@@ -245,16 +245,7 @@ fn render_series(
     use pbvr_core::series::{self, Series, Steps};
     let which = Steps::parse(r.time)?;
     let chosen = which.select(&steps.iter().map(|s| s.0).collect::<Vec<_>>())?;
-    if chosen.len() > 1 && !series::has_pattern(r.output) {
-        anyhow::bail!(
-            "-o {}: {} steps need a name pattern with the step number, e.g. frames/step_%04d.png",
-            r.output.display(),
-            chosen.len()
-        );
-    }
-    for &i in &chosen {
-        pbvr_core::io::check_output(&series::output_name(r.output, i), &["png"])?;
-    }
+    series::prepare_outputs(r.output, &chosen)?;
     let bar = crate::cmd::progress::Bar::new("reading every step's range");
     let s = Series::new(spec, first, steps, which, r.range_all, r.size, &|f| bar.set(f))?;
     bar.finish();
