@@ -384,12 +384,12 @@ impl Expr {
         }
     }
 
-    /// Evaluates the expression on a block of values: `input(name)` is the block of that
-    /// name's values (every name must be bound), `n` the block's length.
-    pub fn eval_block<'a>(&self, n: usize, input: &dyn Fn(&str) -> &'a [f64]) -> Vec<f64> {
+    /// Evaluates the expression in f64 on a block of values: `input(name)` is the block of
+    /// that name's values (every name must be bound), `n` the block's length.
+    pub fn eval_block<'a>(&self, n: usize, input: &dyn Fn(&str) -> &'a [f32]) -> Vec<f64> {
         match self {
             Expr::Num(v) => vec![*v; n],
-            Expr::Name(name, _) => input(name)[..n].to_vec(),
+            Expr::Name(name, _) => input(name)[..n].iter().map(|&v| v as f64).collect(),
             Expr::Neg(a) => {
                 let mut v = a.eval_block(n, input);
                 v.iter_mut().for_each(|x| *x = -*x);
@@ -571,19 +571,47 @@ fn ordered(derived: &DerivedFields) -> Result<Vec<(&str, Expr)>> {
 /// Values per block of an evaluation (each thread evaluates whole blocks).
 const BLOCK: usize = 1024;
 
-/// Evaluates `e` (the expression of derived field `name`) on `mesh`: a point field when
-/// any field it reads is one (cell fields it reads are then averaged to the points, as
-/// [`Mesh::cell_to_point`] does), a cell field when all are cell fields, a point field of
-/// one value when it reads none.
-pub fn evaluate(mesh: &Mesh, name: &str, text: &str, e: &Expr) -> Result<Field> {
-    let mut inputs: BTreeMap<&str, Cow<'_, Field>> = BTreeMap::new();
+/// The constants an expression may name where no field has the name.
+const CONSTANTS: [(&str, f64); 2] = [("pi", std::f64::consts::PI), ("e", std::f64::consts::E)];
+
+impl Expr {
+    /// The expression with every name that `is_constant` accepts replaced by its value.
+    fn with_constants(self, is_constant: &dyn Fn(&str) -> Option<f64>) -> Expr {
+        match self {
+            Expr::Name(n, at) => match is_constant(&n) {
+                Some(v) => Expr::Num(v),
+                None => Expr::Name(n, at),
+            },
+            Expr::Neg(a) => Expr::Neg(Box::new(a.with_constants(is_constant))),
+            Expr::Bin(op, a, b) => {
+                Expr::Bin(op, Box::new(a.with_constants(is_constant)), Box::new(b.with_constants(is_constant)))
+            }
+            Expr::Call(f, args) => Expr::Call(f, args.into_iter().map(|a| a.with_constants(is_constant)).collect()),
+            num => num,
+        }
+    }
+}
+
+/// Evaluates `e` (the expression of derived field `name`), reading its fields through
+/// `lookup` (a mesh's fields as [`Mesh::field`] finds them, or fields evaluated just before):
+/// a point field when any field it reads is one (cell fields it reads are then averaged to
+/// the points, as [`Mesh::cell_to_point`] does), a cell field when all are cell fields, a
+/// point field of one value when it reads none.
+fn evaluate<'m>(
+    mesh: &Mesh,
+    lookup: &dyn Fn(&str) -> Result<Cow<'m, Field>>,
+    name: &str,
+    text: &str,
+    e: &Expr,
+) -> Result<Field> {
+    let mut inputs: BTreeMap<&str, Cow<'m, Field>> = BTreeMap::new();
     for (n, at) in e.names() {
         if inputs.contains_key(n) {
             continue;
         }
-        let f = match mesh.field(n) {
+        let f = match lookup(n) {
             Ok(f) => f,
-            Err(_) if n == "pi" || n == "e" => continue,
+            Err(_) if CONSTANTS.iter().any(|c| c.0 == n) => continue,
             Err(Error::MissingField { available, .. }) => {
                 return Err(derived_err(
                     name,
@@ -603,6 +631,11 @@ pub fn evaluate(mesh: &Mesh, name: &str, text: &str, e: &Expr) -> Result<Field> 
         }
         inputs.insert(n, f);
     }
+    // Constants (names no field has) become numbers once, not a column per block.
+    let e = e.clone().with_constants(&|n| match inputs.contains_key(n) {
+        true => None,
+        false => CONSTANTS.iter().find(|c| c.0 == n).map(|c| c.1),
+    });
     let location = if inputs.is_empty() || inputs.values().any(|f| f.location == Location::Point) {
         Location::Point
     } else {
@@ -612,27 +645,17 @@ pub fn evaluate(mesh: &Mesh, name: &str, text: &str, e: &Expr) -> Result<Field> 
         Location::Point => mesh.points.len(),
         Location::Cell => mesh.tets.len(),
     };
-    let columns: BTreeMap<&str, Vec<f64>> = inputs
-        .iter()
-        .map(|(&n, f)| {
-            let f: Cow<'_, Field> =
-                if f.location != location { Cow::Owned(mesh.cell_to_point(f)) } else { Cow::Borrowed(&**f) };
-            (n, f.values.iter().map(|&v| v as f64).collect())
-        })
-        .collect();
-    let constants = [("pi", std::f64::consts::PI), ("e", std::f64::consts::E)];
+    for f in inputs.values_mut() {
+        if f.location != location {
+            *f = Cow::Owned(mesh.cell_to_point(f));
+        }
+    }
     let mut values = vec![0.0f64; tuples];
     values.par_chunks_mut(BLOCK).enumerate().for_each(|(b, out)| {
         let lo = b * BLOCK;
         let n = out.len();
-        let consts: Vec<(&str, Vec<f64>)> =
-            constants.iter().filter(|(c, _)| !columns.contains_key(c)).map(|&(c, v)| (c, vec![v; n])).collect();
-        let input = |name: &str| -> &[f64] {
-            match columns.get(name) {
-                Some(col) => &col[lo..lo + n],
-                None => &consts.iter().find(|(c, _)| *c == name).expect("names were checked").1,
-            }
-        };
+        // Every name left is an input (the others were found or made constants above).
+        let input = |name: &str| &inputs[name].values[lo..lo + n];
         out.copy_from_slice(&e.eval_block(n, &input));
     });
     let mut f = Field::from_f64(name, location, 1, &values);
@@ -645,54 +668,57 @@ pub fn evaluate(mesh: &Mesh, name: &str, text: &str, e: &Expr) -> Result<Field> 
 /// Errors name the scene key (`derived_fields.NAME`) and, for a bad expression, the
 /// character; on an error the mesh is left as it was.
 ///
-/// The fields replaced are freed only after their replacements exist, so a new field's
-/// values never take the address of the values they replace (caches keyed by a field's
-/// address, as the frame's plan is, then always see a new field).
+/// Every new field is evaluated before the mesh changes, so a replaced field's values are
+/// freed only after their replacement exists: a new field never takes the address of the
+/// values it replaces (caches keyed by a field's address, as the frame's plan is, then always
+/// see a new field).
 pub fn apply(mesh: &mut Mesh, derived: &DerivedFields) -> Result<()> {
     for (name, _) in derived {
         check_name(mesh, name)?;
     }
     let order = ordered(derived)?;
-    let text_of = |n: &str| derived.iter().find(|(d, _)| d == n).map(|(_, t)| t.as_str());
-    // The derived fields of earlier calls, out of the mesh but alive until the end.
-    let (mut old, loaded): (Vec<Field>, Vec<Field>) =
-        std::mem::take(&mut mesh.fields).into_iter().partition(|f| f.expression.is_some());
-    mesh.fields = loaded;
-    let mut changed: Vec<&str> = Vec::new();
-    let mut result = Ok(());
+    let text_of = |n: &str| derived.iter().find(|(d, _)| d == n).map_or("", |(_, t)| t.as_str());
+    let mut fresh: Vec<Field> = Vec::new();
+    let mut kept: Vec<&str> = Vec::new();
     for (name, e) in &order {
-        let text = text_of(name).unwrap_or_default();
-        let input_changed = e.names().iter().any(|(n, _)| changed.contains(n));
-        let kept = old.iter().position(|f| f.name == *name && f.expression.as_deref() == Some(text));
-        match kept {
-            Some(i) if !input_changed => mesh.fields.push(old.swap_remove(i)),
-            _ => match evaluate(mesh, name, text, e) {
-                Ok(f) => {
-                    changed.push(name);
-                    mesh.fields.push(f);
-                }
-                Err(err) => {
-                    result = Err(err);
-                    break;
-                }
-            },
+        let text = text_of(name);
+        let input_changed = e.names().iter().any(|(n, _)| fresh.iter().any(|f| f.name == *n));
+        let same = mesh.fields.iter().any(|f| f.name == *name && f.expression.as_deref() == Some(text));
+        if same && !input_changed {
+            kept.push(name);
+            continue;
         }
+        // A name is a loaded field, a derived field kept or evaluated just before (the
+        // order puts them first), never a derived field of an earlier call that is going.
+        let m: &Mesh = mesh;
+        let (fresh_now, kept_now) = (&fresh, &kept);
+        let lookup = |n: &str| -> Result<Cow<'_, Field>> {
+            if let Some(f) = fresh_now.iter().find(|f| f.name == n) {
+                return Ok(Cow::Borrowed(f));
+            }
+            let f = m.field(n)?;
+            if f.expression.is_some() && !kept_now.contains(&n) {
+                return Err(Error::MissingField { name: n.to_string(), available: field_names(m, kept_now) });
+            }
+            Ok(f)
+        };
+        let f = evaluate(mesh, &lookup, name, text, e)?;
+        fresh.push(f);
     }
-    if result.is_err() {
-        // Back as it was: the loaded fields and the earlier derived ones.
-        let n_loaded = mesh.fields.iter().filter(|f| f.expression.is_none()).count();
-        let mut fresh = std::mem::take(&mut mesh.fields);
-        let derived_now = fresh.split_off(n_loaded);
-        mesh.fields = fresh;
-        // Those moved back from `old` return to it; the new ones are dropped after.
-        old.extend(derived_now.into_iter().filter(|f| {
-            f.expression.as_deref().is_some_and(|t| text_of(&f.name) == Some(t)) && !changed.contains(&f.name.as_str())
-        }));
-        mesh.fields.extend(old);
-        return result;
-    }
-    drop(old);
+    mesh.fields.retain(|f| f.expression.is_none() || kept.contains(&f.name.as_str()));
+    mesh.fields.extend(fresh);
     Ok(())
+}
+
+/// The names of `mesh`'s loaded fields and of its derived fields in `kept`, for an error.
+fn field_names(mesh: &Mesh, kept: &[&str]) -> String {
+    let names: Vec<&str> = mesh
+        .fields
+        .iter()
+        .filter(|f| f.expression.is_none() || kept.contains(&f.name.as_str()))
+        .map(|f| f.name.as_str())
+        .collect();
+    names.join(", ")
 }
 
 /// Whether `mesh` holds every derived field of `derived` with its expression and no other
