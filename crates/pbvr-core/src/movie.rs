@@ -11,7 +11,6 @@ use crate::backend::Backend;
 use crate::derive::DerivedFields;
 use crate::error::{Error, Result};
 use crate::io::Loaded;
-use crate::series::Prefetch;
 use crate::{Control, Frame, Mesh, Picture, Scene};
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -270,71 +269,52 @@ pub fn make<B: Backend>(
         load_wait_ms: 0.0,
         output: output.to_path_buf(),
     };
-    let (single, mut series) = match source {
-        Source::Mesh(m) => (Some(m), None),
+    let mut pic = Picture::filled(width, height, scene.background.map(|c| c as f32));
+    // Frame k of `mesh`: the turned camera, rendered, written.
+    let mut draw_frame = |k: u32, mesh: &Mesh| -> Result<()> {
+        if control.cancel.is_some_and(|c| c.load(Ordering::Relaxed)) {
+            return Err(Error::Cancelled);
+        }
+        let mut s = scene.clone();
+        s.camera = plan.camera(scene, k)?;
+        let (base, per) = (k as f64 / plan.frames as f64, 1.0 / plan.frames as f64);
+        let progress = |f: f64| {
+            if let Some(p) = control.progress {
+                p(base + f * per);
+            }
+        };
+        let c = Control { cancel: control.cancel, progress: Some(&progress), allocations: control.allocations };
+        let t = web_time::Instant::now();
+        frame.render_into(mesh, &s, c, &mut pic)?;
+        report.frame_ms.push(t.elapsed().as_secs_f64() * 1e3);
+        let t = web_time::Instant::now();
+        writer.push(&pic)?;
+        report.write_ms += t.elapsed().as_secs_f64() * 1e3;
+        report.written += 1;
+        Ok(())
+    };
+    let mut load_wait_ms = 0.0;
+    let result = match source {
+        Source::Mesh(m) => (0..plan.frames).try_for_each(|k| draw_frame(k, m)),
         Source::Series { first, files, derived } => {
-            let steps: Vec<usize> = (0..plan.frames).map(|k| plan.step(k, files.len())).collect();
-            let mut order: Vec<usize> = steps.clone();
+            // Each step once, in the order the frames show them (frame 0 shows step 0).
+            let n = files.len();
+            let mut order: Vec<usize> = (0..plan.frames).map(|k| plan.step(k, n)).collect();
             order.dedup();
-            let later: Vec<(usize, PathBuf)> =
-                order.iter().filter(|&&s| s != 0).map(|&s| (s, files[s].clone())).collect();
-            let first = if order[0] == 0 { Some(*first) } else { None };
-            (None, Some((Prefetch::new(later, derived), first, files.len())))
+            let rest = order[1..].iter().map(|&i| (i, files[i].clone())).collect();
+            let (mut k, mut since) = (0u32, web_time::Instant::now());
+            crate::series::each_step((0, *first), rest, derived, |i, step| {
+                load_wait_ms += since.elapsed().as_secs_f64() * 1e3;
+                while k < plan.frames && plan.step(k, n) == i {
+                    draw_frame(k, &step.mesh)?;
+                    k += 1;
+                }
+                since = web_time::Instant::now();
+                Ok(())
+            })
         }
     };
-    // The series step on show, and the one before it kept alive (caches keyed by a mesh's
-    // address: crate::series).
-    let mut shown: Option<(usize, Loaded)> = None;
-    let mut _previous: Option<Loaded> = None;
-    let mut pic = Picture::filled(width, height, scene.background.map(|c| c as f32));
-    let result = (|| -> Result<()> {
-        for k in 0..plan.frames {
-            if control.cancel.is_some_and(|c| c.load(Ordering::Relaxed)) {
-                return Err(Error::Cancelled);
-            }
-            let mesh: &Mesh = match (&single, &mut series) {
-                (Some(m), _) => m,
-                (None, Some((prefetch, first, n))) => {
-                    let want = plan.step(k, *n);
-                    if shown.as_ref().map(|s| s.0) != Some(want) {
-                        let t = web_time::Instant::now();
-                        let next = match (want, first.take()) {
-                            (0, Some(l)) => l,
-                            _ => {
-                                let (i, l) = prefetch
-                                    .next()
-                                    .ok_or_else(|| Error::Internal("the series ended before the movie".into()))?;
-                                debug_assert_eq!(i, want);
-                                l?
-                            }
-                        };
-                        report.load_wait_ms += t.elapsed().as_secs_f64() * 1e3;
-                        _previous = shown.replace((want, next)).map(|s| s.1);
-                    }
-                    &shown.as_ref().expect("a step is shown").1.mesh
-                }
-                (None, None) => unreachable!("a source is a mesh or a series"),
-            };
-            let mut s = scene.clone();
-            s.camera = plan.camera(scene, k)?;
-            let base = k as f64 / plan.frames as f64;
-            let per = 1.0 / plan.frames as f64;
-            let progress = |f: f64| {
-                if let Some(p) = control.progress {
-                    p(base + f * per);
-                }
-            };
-            let c = Control { cancel: control.cancel, progress: Some(&progress), allocations: control.allocations };
-            let t = web_time::Instant::now();
-            frame.render_into(mesh, &s, c, &mut pic)?;
-            report.frame_ms.push(t.elapsed().as_secs_f64() * 1e3);
-            let t = web_time::Instant::now();
-            writer.push(&pic)?;
-            report.write_ms += t.elapsed().as_secs_f64() * 1e3;
-            report.written += 1;
-        }
-        Ok(())
-    })();
+    report.load_wait_ms = load_wait_ms;
     match result {
         Ok(()) => {}
         Err(Error::Cancelled) => report.cancelled = true,

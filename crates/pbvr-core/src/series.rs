@@ -249,19 +249,37 @@ impl Series {
     /// Calls `draw(index, step)` for every chosen step in order, the next one loading in the
     /// background meanwhile; the step drawn last stays alive until the next is drawn (caches
     /// keyed by a mesh's address). Stops at the first error.
-    pub fn for_each(self, mut draw: impl FnMut(usize, &Loaded) -> Result<()>) -> Result<()> {
+    pub fn for_each(self, draw: impl FnMut(usize, &Loaded) -> Result<()>) -> Result<()> {
         let rest: Vec<(usize, PathBuf)> = self.chosen[1..].iter().map(|&i| (i, self.steps[i].1.clone())).collect();
-        let mut prefetch = Prefetch::new(rest, self.scene.derived_fields.clone());
-        let mut _previous: Option<Loaded> = None;
-        let mut current = Some((self.chosen[0], Ok(self.first)));
-        while let Some((i, loaded)) = current.take() {
-            let loaded = loaded.map_err(|e| Error::Refused(format!("{}: {e}", self.steps[i].1.display())))?;
-            draw(i, &loaded)?;
-            _previous = Some(loaded);
-            current = prefetch.next();
-        }
-        Ok(())
+        each_step((self.chosen[0], self.first), rest, self.scene.derived_fields.clone(), draw)
     }
+}
+
+/// Calls `draw(index, step)` for `first` (a step already loaded, and its index), then for
+/// each of `rest` (index, file) in order, loading the next one in the background meanwhile
+/// ([`Prefetch`], with `derived` applied); the step drawn last stays alive until the next is
+/// drawn (caches keyed by a mesh's address). Stops at the first error; a load's error names
+/// its file.
+pub fn each_step(
+    first: (usize, Loaded),
+    rest: Vec<(usize, PathBuf)>,
+    derived: DerivedFields,
+    mut draw: impl FnMut(usize, &Loaded) -> Result<()>,
+) -> Result<()> {
+    let files: Vec<(usize, PathBuf)> = rest.clone();
+    let mut prefetch = Prefetch::new(rest, derived);
+    let mut _previous: Option<Loaded> = None;
+    let mut current = Some((first.0, Ok(first.1)));
+    while let Some((i, loaded)) = current.take() {
+        let loaded = loaded.map_err(|e| match files.iter().find(|f| f.0 == i) {
+            Some((_, f)) => Error::Refused(format!("{}: {e}", f.display())),
+            None => e,
+        })?;
+        draw(i, &loaded)?;
+        _previous = Some(loaded);
+        current = prefetch.next();
+    }
+    Ok(())
 }
 
 #[cfg(test)]
