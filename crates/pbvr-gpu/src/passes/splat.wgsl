@@ -130,18 +130,24 @@ fn splat_main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nw
             let g = geom + PIECE_VEC4S * (a.x & ~PIECE);
             t = vec4<u32>(g, g + 1u, g + 2u, g + 3u) | vec4<u32>(PIECE);
             sv = bitcast<vec4<f32>>(plan[g + 4u]);
-            cv = bitcast<vec4<f32>>(plan[g + 5u]);
+            if (st == 2u) {
+                cv = bitcast<vec4<f32>>(plan[g + 5u]);
+            }
         } else {
             t = tets[a.x - gp.c0];
+            // (The colour values are read only where there are any: st 2.)
             if (fp.cell_scalars == 1u) {
                 let c = st * (a.x - gp.c0);
                 sv = vec4<f32>(scal[c]);
-                cv = vec4<f32>(scal[c + st - 1u]);
+                if (st == 2u) {
+                    cv = vec4<f32>(scal[c + 1u]);
+                }
             } else {
                 let q = st * t;
                 sv = vec4<f32>(scal[q.x], scal[q.y], scal[q.z], scal[q.w]);
-                let r = q + vec4<u32>(st - 1u);
-                cv = vec4<f32>(scal[r.x], scal[r.y], scal[r.z], scal[r.w]);
+                if (st == 2u) {
+                    cv = vec4<f32>(scal[q.x + 1u], scal[q.y + 1u], scal[q.z + 1u], scal[q.w + 1u]);
+                }
             }
         }
         let f = Frame(fp.seed, stream, fp.width, fp.height, fp.z_near, fp.density, fp.cx, fp.cy, fp.c);
