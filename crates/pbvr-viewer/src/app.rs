@@ -373,15 +373,10 @@ fn remap(x: f64, from: [f64; 2], to: [f64; 2]) -> f64 {
     to[0] + (x - from[0]) / (from[1] - from[0]) * (to[1] - to[0])
 }
 
-/// `tf` with its points mapped linearly from its range onto `range`.
+/// `tf` with all its points mapped linearly onto `range` (one field colours and decides the
+/// opacity).
 fn rescaled(tf: &TransferFunction, range: [f64; 2]) -> pbvr_core::Result<TransferFunction> {
-    let from = tf.range;
-    TransferFunction::new(
-        range,
-        tf.rgb_points.iter().map(|&(x, c)| (remap(x, from, range), c)).collect(),
-        tf.opacity_points.iter().map(|&(x, o)| (remap(x, from, range), o)).collect(),
-        tf.unit_distance,
-    )
+    rescaled_apart(tf, range, range)
 }
 
 /// `tf` with its colour points mapped from `tf.range` onto `color` and its opacity points
@@ -897,16 +892,25 @@ impl ViewerApp {
             self.status = format!("derived field '{name}' has no finite values");
             return true;
         }
-        let range = field_range(&f);
-        let tf = self.session.scene.transfer_function.clone();
-        let old = self.session.scene.field.clone();
-        self.session.scene.field = name.clone();
-        if !self.set_tf(rescaled(&tf, range), false) {
-            self.session.scene.field = old;
-        }
+        self.show_field(name.clone(), field_range(&f));
         self.histogram_key = (usize::MAX, String::new());
         self.status = format!("derived field '{name}' added");
         true
+    }
+
+    /// Draws field `name` (of range `range`): the transfer function follows it — wholly, or
+    /// only its opacity points where a colour field of its own colours (`color_field`); on a
+    /// bad transfer function the field stays as it was.
+    fn show_field(&mut self, name: String, range: [f64; 2]) {
+        let tf = self.session.scene.transfer_function.clone();
+        let t = match self.session.scene.color_field.is_some() {
+            false => rescaled(&tf, range),
+            true => rescaled_apart(&tf, tf.range, range),
+        };
+        let old = std::mem::replace(&mut self.session.scene.field, name);
+        if !self.set_tf(t, false) {
+            self.session.scene.field = old;
+        }
     }
 
     fn show_volume(&mut self, i: usize) -> bool {
@@ -935,17 +939,7 @@ impl ViewerApp {
         if field != self.session.scene.field {
             match self.session.mesh().field(&field) {
                 Ok(f) => {
-                    let range = field_range(&f);
-                    let old = self.session.scene.field.clone();
-                    self.session.scene.field = field;
-                    // With a colour field of its own, `field` gives the opacity only.
-                    let t = match self.session.scene.color_field.is_some() {
-                        false => rescaled(&tf, range),
-                        true => rescaled_apart(&tf, tf.range, range),
-                    };
-                    if !self.set_tf(t, false) {
-                        self.session.scene.field = old;
-                    }
+                    self.show_field(field, field_range(&f));
                     return true;
                 }
                 Err(e) => self.status = format!("{e}"),
