@@ -861,13 +861,7 @@ fn _render_scene(
     threads: Option<usize>,
 ) -> PyResult<Image> {
     let o = overrides(mode, particles, subpixel_level, ensembles, seed, layers, size, depth_enhancement)?;
-    let mut spec = match scene.cast::<PyScene>() {
-        Ok(s) => SceneSpec::parse(&s.borrow().json().to_string(), Path::new(".")).map_err(err)?,
-        Err(_) => {
-            let path: PathBuf = scene.extract()?;
-            py.detach(|| SceneSpec::load(&path)).map_err(err)?
-        }
-    };
+    let mut spec = spec_of(py, scene)?;
     o.apply_settings(&mut spec.pbvr).map_err(err)?;
     let size = o.checked_size().map_err(err)?;
     let (m, cells_in) = match mesh {

@@ -108,14 +108,17 @@ impl SceneSpec {
         // The colour field gives `range`; the opacity field the opacity points' default range.
         let color_name = self.color_field.clone().unwrap_or_else(|| field.clone());
         let opacity_name = self.opacity_field.clone().unwrap_or_else(|| field.clone());
-        let key_of = |name: &str| match name {
-            n if Some(n) == self.color_field.as_deref() => "color_field",
-            n if Some(n) == self.opacity_field.as_deref() => "opacity_field",
-            _ => "field",
+        // Each field looked up once (a vector's magnitude is made by the lookup), under the key
+        // that names it.
+        let fm = mesh.field(&field).map_err(|e| Error::scene("field", e.to_string()))?;
+        let pick = |given: &Option<String>, key: &str| -> Result<std::borrow::Cow<'_, crate::mesh::Field>> {
+            match given {
+                Some(n) if *n != field => mesh.field(n).map_err(|e| Error::scene(key, e.to_string())),
+                _ => Ok(std::borrow::Cow::Borrowed(&*fm)),
+            }
         };
-        mesh.field(&field).map_err(|e| Error::scene("field", e.to_string()))?;
-        let fd = mesh.field(&color_name).map_err(|e| Error::scene(key_of(&color_name), e.to_string()))?;
-        let fo = mesh.field(&opacity_name).map_err(|e| Error::scene(key_of(&opacity_name), e.to_string()))?;
+        let fd = pick(&self.color_field, "color_field")?;
+        let fo = pick(&self.opacity_field, "opacity_field")?;
         let separate = color_name != opacity_name;
 
         let image = match (self.image, size) {
