@@ -142,7 +142,7 @@ fn render_step<B: pbvr_core::backend::Backend>(
     mesh: &Mesh,
     scene: &Scene,
     output: &Path,
-) -> Result<(RenderStats, f64)> {
+) -> pbvr_core::Result<(RenderStats, f64)> {
     let bar = crate::cmd::progress::Bar::new("rendering");
     let progress = |f: f64| bar.set(f);
     let control =
@@ -167,7 +167,7 @@ fn step_json(
     load_ms: f64,
     write_ms: f64,
     defaults_taken: &[String],
-) -> Result<Value> {
+) -> serde_json::Result<Value> {
     let mut v = serde_json::to_value(stats)?;
     if let Value::Object(m) = &mut v {
         m.insert("output".into(), json!(output.display().to_string()));
@@ -284,12 +284,7 @@ fn render_series(
                 }
                 v
             } else {
-                let (stats, write_ms) = render_step(&mut frame, &loaded.mesh, &scene, &output).map_err(|e| {
-                    match e.downcast::<pbvr_core::Error>() {
-                        Ok(e) => e,
-                        Err(e) => pbvr_core::Error::Refused(format!("{e:#}")),
-                    }
-                })?;
+                let (stats, write_ms) = render_step(&mut frame, &loaded.mesh, &scene, &output)?;
                 if !r.json {
                     println!(
                         "{}: step {i} (t = {}), {} particles drawn, frame {:.1} ms, waited {:.1} ms for the load",
@@ -300,8 +295,7 @@ fn render_series(
                         wait_ms
                     );
                 }
-                step_json(&stats, &output, wait_ms, write_ms, &[])
-                    .map_err(|e| pbvr_core::Error::Internal(format!("{e:#}")))?
+                step_json(&stats, &output, wait_ms, write_ms, &[]).map_err(internal)?
             };
             v["step"] = json!(i);
             v["time"] = json!(times[i]);
