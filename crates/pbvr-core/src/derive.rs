@@ -729,6 +729,15 @@ pub fn is_applied(mesh: &Mesh, derived: &DerivedFields) -> bool {
         && mesh.fields.iter().filter(|f| f.expression.is_some()).count() == derived.len()
 }
 
+/// [`apply`] to a shared mesh: nothing when it holds the fields already ([`is_applied`]),
+/// else on a copy when another holder shares it (the others keep the mesh as it was).
+pub fn apply_shared(mesh: &mut std::sync::Arc<Mesh>, derived: &DerivedFields) -> Result<()> {
+    if !is_applied(mesh, derived) {
+        apply(std::sync::Arc::make_mut(mesh), derived)?;
+    }
+    Ok(())
+}
+
 /// Parses `NAME=EXPR` (`pbvr info --derive`, `pbvr render --derive`).
 pub fn parse_assignment(text: &str) -> Result<(String, String)> {
     let Some((name, expr)) = text.split_once('=') else {

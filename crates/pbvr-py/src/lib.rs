@@ -1025,13 +1025,9 @@ fn _movie(
 
 /// `mesh` with the derived fields of `spec` (a copy when it lacks them: the caller's mesh is
 /// left as it was).
-fn with_derived(mesh: Arc<pbvr_core::Mesh>, spec: &SceneSpec) -> PyResult<Arc<pbvr_core::Mesh>> {
-    if pbvr_core::derive::is_applied(&mesh, &spec.derived_fields) {
-        return Ok(mesh);
-    }
-    let mut m = (*mesh).clone();
-    pbvr_core::derive::apply(&mut m, &spec.derived_fields).map_err(err)?;
-    Ok(Arc::new(m))
+fn with_derived(mut mesh: Arc<pbvr_core::Mesh>, spec: &SceneSpec) -> PyResult<Arc<pbvr_core::Mesh>> {
+    pbvr_core::derive::apply_shared(&mut mesh, &spec.derived_fields).map_err(err)?;
+    Ok(mesh)
 }
 
 /// An 8-bit RGB image from a path (PNG), an `Image`, or a (h, w, 3) uint8 array.

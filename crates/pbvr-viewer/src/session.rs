@@ -111,10 +111,7 @@ fn start_knobs(scene: &Scene) -> Knobs {
 /// Adds the derived fields `derived` to `v`'s mesh unless it holds them already (a mesh
 /// shared with another volume list is copied first).
 pub fn derive_volume(v: &mut Volume, derived: &pbvr_core::derive::DerivedFields) -> Result<()> {
-    if !pbvr_core::derive::is_applied(&v.mesh, derived) {
-        pbvr_core::derive::apply(Arc::make_mut(&mut v.mesh), derived)?;
-    }
-    Ok(())
+    Ok(pbvr_core::derive::apply_shared(&mut v.mesh, derived)?)
 }
 
 impl Session {
