@@ -24,11 +24,10 @@ struct MeshKey {
 /// Identity of the uploaded scalars.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 struct ScalarsKey {
-    ptr: usize,
-    len: usize,
-    cell: bool,
-    /// The colour field's values (address, length), when it is another field.
-    color: Option<(usize, usize)>,
+    /// The scalars' identity (`Scalars::identity`).
+    scalars: (usize, usize, bool),
+    /// The colour field's, when it is another field.
+    color: Option<(usize, usize, bool)>,
 }
 
 /// The device's copy of what a frame draws from, and the keys it was made from.
@@ -115,12 +114,7 @@ impl Resident {
         let colors = r.color_scalars.map(|c| match c {
             Scalars::Point(v) | Scalars::Cell(v) => v,
         });
-        let skey = ScalarsKey {
-            ptr: values.as_ptr() as usize,
-            len: values.len(),
-            cell,
-            color: colors.map(|c| (c.as_ptr() as usize, c.len())),
-        };
+        let skey = ScalarsKey { scalars: r.scalars.identity(), color: r.color_scalars.map(|c| c.identity()) };
         if self.scalars != Some(skey) {
             // A separate colour field: each opacity value followed by its colour value.
             let interleaved: Vec<f32>;

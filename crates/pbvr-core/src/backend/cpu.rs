@@ -65,13 +65,18 @@ pub struct CpuBackend {
     /// projected for (the view matrix's bits, the points' address and count).
     vertices: Vec<[f32; 4]>,
     vertices_for: Option<([u64; 16], usize, usize)>,
-    /// Paper mode's accepted particles per (plan, seed, ensemble) of the current cached plan.
-    kept: Vec<((u64, u32, u32), Kept)>,
-    /// (plan, seed, ensemble) whose record did not fit the budget (drawn by generating).
-    declined: Vec<(u64, u32, u32)>,
+    /// Paper mode's accepted particles per (plan, seed, ensemble, colour field) of the
+    /// current cached plan and colour field.
+    kept: Vec<(KeptId, Kept)>,
+    /// Those whose record did not fit the budget (drawn by generating).
+    declined: Vec<KeptId>,
     /// Keep paper mode's accepted particles (on by default).
     keep: bool,
 }
+
+/// What a record of kept particles was made from: the plan's id, the seed, the ensemble, and
+/// the colour field the particles carry (its identity, when it is not the plan's scalar).
+type KeptId = (u64, u32, u32, Option<(usize, usize, bool)>);
 
 /// What one draw does: place kept particles, or generate the plan's candidates (with the
 /// occlusion tiles when culling).
@@ -490,14 +495,14 @@ impl CpuBackend {
         };
         // Paper mode, cached plan: place the kept particles, recording them first if need be.
         let plan = frame.host_plan()?;
-        let id = (plan.id, frame.seed, ensemble);
+        let color = frame.color_scalars.map(|c| c.identity());
+        let id = (plan.id, frame.seed, ensemble, color);
         let paper = self.keep && kept.is_some() && plan.mode == crate::scene::Mode::Paper;
-        // A record carries one colour field: another one (or none) records again.
-        let color = kept::color_key(&sampler);
-        self.kept.retain(|k| k.0 != id || k.1.carries(color));
         if paper && !self.kept.iter().any(|k| k.0 == id) && !self.declined.contains(&id) {
-            self.kept.retain(|k| k.0 .0 == plan.id);
-            self.declined.retain(|k| k.0 == plan.id);
+            // Records of another plan or colour field are of no more use.
+            let current = |k: &KeptId| k.0 == plan.id && k.3 == color;
+            self.kept.retain(|k| current(&k.0));
+            self.declined.retain(current);
             let room = kept::budget(mesh.tets.len()).saturating_sub(self.kept.iter().map(|k| k.1.bytes()).sum());
             match Kept::record(&sampler, plan, offsets, ensemble, room) {
                 Some(k) => self.kept.push((id, k)),

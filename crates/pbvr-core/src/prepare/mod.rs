@@ -115,6 +115,15 @@ pub enum Scalars<'a> {
 }
 
 impl<'a> Scalars<'a> {
+    /// The values' identity for caches keyed by what they were made from: their address,
+    /// their count, and whether they are point data.
+    pub fn identity(&self) -> (usize, usize, bool) {
+        match self {
+            Scalars::Point(v) => (v.as_ptr() as usize, v.len(), true),
+            Scalars::Cell(v) => (v.as_ptr() as usize, v.len(), false),
+        }
+    }
+
     /// Checks that `field` is a scalar and finite (or that non-finite values may be transparent).
     pub fn of(field: &'a Field, nonfinite_transparent: bool) -> Result<Scalars<'a>> {
         if field.components != 1 {
@@ -244,10 +253,7 @@ struct CacheKey {
 
 impl CacheKey {
     fn new(mesh: &Mesh, scalars: Scalars, tf: &TransferFunction, mode: Mode, particles: u64, skip: f64) -> CacheKey {
-        let scalars = match scalars {
-            Scalars::Point(v) => (v.as_ptr() as usize, v.len(), true),
-            Scalars::Cell(v) => (v.as_ptr() as usize, v.len(), false),
-        };
+        let scalars = scalars.identity();
         CacheKey {
             tets: (mesh.tets.as_ptr() as usize, mesh.tets.len()),
             scalars,

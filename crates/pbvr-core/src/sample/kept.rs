@@ -50,9 +50,6 @@ pub struct Kept {
     scalar: Vec<f32>,
     /// Candidates the particles were accepted from.
     candidates: u64,
-    /// The colour field the particles carry (its values' address and length), when it is
-    /// not the scalar: a record is reused only with the same one.
-    color: Option<(usize, usize)>,
 }
 
 /// One chunk's share of a record.
@@ -64,19 +61,7 @@ struct Part {
     scalar: Vec<f32>,
 }
 
-/// The identity of the sampler's colour field, when it has one.
-pub fn color_key(sampler: &Sampler) -> Option<(usize, usize)> {
-    sampler.color_scalars.map(|c| match c {
-        crate::prepare::Scalars::Point(v) | crate::prepare::Scalars::Cell(v) => (v.as_ptr() as usize, v.len()),
-    })
-}
-
 impl Kept {
-    /// Whether the record carries the colour field `color` ([`color_key`]).
-    pub fn carries(&self, color: Option<(usize, usize)>) -> bool {
-        self.color == color
-    }
-
     /// Bytes held.
     pub fn bytes(&self) -> u64 {
         self.bary.len() as u64 * PARTICLE_BYTES + self.cells.len() as u64 * RUN_BYTES
@@ -148,7 +133,6 @@ impl Kept {
             bary: Vec::with_capacity(particles),
             scalar: Vec::with_capacity(particles),
             candidates: total,
-            color: color_key(sampler),
         };
         let mut at = 0u32;
         for p in parts {
