@@ -160,6 +160,103 @@ def candidate(frame, cell, j, lo, scale, values):
     return {"outcome": "offscreen"}
 
 
+OCT_STEPS, OCT_HALF = 1022, 511.0
+UNSHADED = (1 << 20) - 1
+
+
+def sqrt32(x):
+    return f32(math.sqrt(x))
+
+
+def sign(x):
+    return 1.0 if x >= 0.0 else -1.0
+
+
+def quantise(t):
+    q = add(add(mul(t, OCT_HALF), OCT_HALF), 0.5)
+    return min(int(max(q, 0.0)), OCT_STEPS)
+
+
+def encode_normal(g, g_min2):
+    m2 = add(add(mul(g[0], g[0]), mul(g[1], g[1])), mul(g[2], g[2]))
+    if not (m2 >= g_min2) or not (m2 > 0.0) or not (m2 < math.inf):
+        return UNSHADED
+    n = [-g[0], -g[1], -g[2]]
+    l1 = add(add(abs(n[0]), abs(n[1])), abs(n[2]))
+    u, v = div(n[0], l1), div(n[1], l1)
+    if n[2] < 0.0:
+        au, av = abs(u), abs(v)
+        u, v = mul(sub(1.0, av), sign(u)), mul(sub(1.0, au), sign(v))
+    return quantise(u) | (quantise(v) << 10)
+
+
+def decode_normal(code):
+    qu, qv = code & 0x3FF, (code >> 10) & 0x3FF
+    if qu > OCT_STEPS or qv > OCT_STEPS:
+        return None
+    u, v = div(sub(float(qu), OCT_HALF), OCT_HALF), div(sub(float(qv), OCT_HALF), OCT_HALF)
+    z = sub(sub(1.0, abs(u)), abs(v))
+    if z < 0.0:
+        au, av = abs(u), abs(v)
+        u, v = mul(sub(1.0, av), sign(u)), mul(sub(1.0, au), sign(v))
+    r = div(1.0, sqrt32(add(add(mul(u, u), mul(v, v)), mul(z, z))))
+    return [mul(u, r), mul(v, r), mul(z, r)]
+
+
+def blinn_phong(c, n, l, v, k):
+    """The lit colour in double precision (the contract allows powf's rounding)."""
+    dot = lambda a, b: sum(x * y for x, y in zip(a, b))
+    h = [a + b for a, b in zip(l, v)]
+    hh = dot(h, h)
+    nl = dot(n, l)
+    nh = dot(n, h) / math.sqrt(hh) if hh > 0 else 0.0
+    if k["two_sided"]:
+        nl, nh = abs(nl), abs(nh)
+    elif nl > 0:
+        nh = max(nh, 0.0)
+    else:
+        nl, nh = 0.0, 0.0
+    spec = k["specular"] * nh ** k["specular_power"] if nh > 0 else 0.0
+    d = k["ambient"] + k["diffuse"] * nl
+    return [x * d + spec for x in c]
+
+
+def shade_vectors():
+    gv = []
+    for i in range(48):
+        r = words(5, i, 1, 7 * i)
+        g = [f32(mul(sub(unit(r[k]), 0.5), 8.0)) for k in range(3)]
+        gv.append(g)
+    gv += [[0.0, 0.0, -1.0], [0.0, 0.0, 2.0], [-3.0, 0.0, 0.0], [0.0, 1e-3, 0.0], [0.0, 0.0, 0.0],
+           [1.0, -1.0, 1.0], [-0.25, 0.5, -0.125]]
+    enc = []
+    for g in gv:
+        g = [f32(x) for x in g]
+        for g_min2 in [0.0, f32(1e-4)]:
+            code = encode_normal(g, g_min2)
+            n = decode_normal(code)
+            enc.append({"gradient": [bits(x) for x in g], "g_min2": bits(g_min2), "code": code,
+                        "normal": None if n is None else [bits(x) for x in n]})
+    lights = []
+    ks = [{"ambient": 0.1, "diffuse": 0.7, "specular": 0.2, "specular_power": 10.0, "two_sided": True},
+          {"ambient": 0.3, "diffuse": 0.5, "specular": 0.8, "specular_power": 100.0, "two_sided": False},
+          {"ambient": 0.4, "diffuse": 0.6, "specular": 0.0, "specular_power": 1.0, "two_sided": False}]
+    for i in range(24):
+        r = words(9, i, 2, i)
+        def unitvec(a, b, c):
+            x = [unit(a) - 0.5, unit(b) - 0.5, unit(c) - 0.5]
+            m = math.sqrt(sum(t * t for t in x))
+            return [f32(t / m) for t in x]
+        n = decode_normal(encode_normal([f32(unit(r[0]) - 0.5), f32(unit(r[1]) - 0.5), f32(unit(r[2]) - 0.5)], 0.0))
+        l = unitvec(r[3], r[1] ^ 0x5555, r[2] ^ 0xAAAA)
+        v = [0.0, 0.0, 1.0] if i % 2 == 0 else unitvec(r[0] ^ 77, r[3] ^ 99, r[1] ^ 123)
+        c = [f32(unit(r[k] ^ 0x1234) ) for k in range(3)]
+        k = ks[i % 3]
+        lights.append({"color": c, "normal": n, "light": l, "view": v, "lighting": k,
+                       "output": blinn_phong(c, n, l, v, k)})
+    return {"encode": enc, "lighting": lights}
+
+
 def main():
     out = {"about": "pbvr kernel contract: see crates/pbvr-kernels/golden/README.md"}
     hv = []
@@ -250,6 +347,7 @@ def main():
         zv.append({"color": [bits(x) for x in c], "z": bits(z), "z_min": bits(zmin), "z_max": bits(zmax),
                    "background": [bits(x) for x in bg], "output": [bits(x) for x in r]})
     out["zeta_blend"] = zv
+    out["shade"] = shade_vectors()
     path = os.path.join(os.path.dirname(__file__), "..", "crates", "pbvr-kernels", "golden", "vectors.json")
     with open(path, "w") as f:
         json.dump(out, f, indent=1)

@@ -69,6 +69,22 @@ impl Linear<[f32; 4]> {
     }
 }
 
+impl Linear<[f32; 3]> {
+    /// From three-component values (a gradient) at the four vertices.
+    #[inline(always)]
+    pub fn new(g: [[f32; 3]; 4]) -> Linear<[f32; 3]> {
+        let sub = |a: [f32; 3], b: [f32; 3]| [a[0] - b[0], a[1] - b[1], a[2] - b[2]];
+        Linear { v0: g[0], d: [sub(g[1], g[0]), sub(g[2], g[0]), sub(g[3], g[0])] }
+    }
+
+    /// The value at barycentric weights `b`, each component as [`Linear::<f32>::at`].
+    #[inline(always)]
+    pub fn at(&self, b: [f32; 3]) -> [f32; 3] {
+        let c = |k: usize| self.v0[k] + b[0] * self.d[0][k] + b[1] * self.d[1][k] + b[2] * self.d[2][k];
+        [c(0), c(1), c(2)]
+    }
+}
+
 /// Subpixel coordinates (X, Y) of homogeneous `h` (the perspective divide as one reciprocal).
 #[inline(always)]
 pub fn subpixel(h: [f32; 4]) -> (f32, f32) {

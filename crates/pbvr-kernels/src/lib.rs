@@ -16,6 +16,8 @@
 //! - [`key`]: the subpixel key packings (u64 depth|scalar; portable u32 depth|scalar index);
 //! - [`lut`]: lookup-table indexing;
 //! - [`resolve`]: subpixels to a pixel (mean, ζ depth enhancement);
+//! - [`shade`]: shading — the normal a particle carries (octahedral code beside its colour
+//!   index) and the Blinn–Phong lighting applied to it;
 //! - [`particle`]: the whole per-candidate rule composed from the above, one candidate at a time
 //!   ([`particle::candidate`], with an optional early depth test: [`particle::candidate_unless`])
 //!   or [`particle::LANES`] side by side ([`particle::candidates_unless`], the same outcomes).
@@ -36,6 +38,7 @@ pub mod key;
 pub mod lut;
 pub mod particle;
 pub mod resolve;
+pub mod shade;
 
 /// √x in f32, correctly rounded (IEEE 754 square root; WGSL's `sqrt` on a GPU may differ by an ulp).
 #[inline(always)]

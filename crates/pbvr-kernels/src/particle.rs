@@ -7,6 +7,7 @@
 use crate::accept::{accept, perspective_ratio, Perspective};
 use crate::fold::{fold, subpixel, subpixel_index, Linear};
 use crate::hash::{particle_words, unit};
+use crate::shade::Normals;
 
 /// How candidates are accepted.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -51,6 +52,23 @@ pub struct CellConsts {
     /// drawn particle then carries it instead of the scalar (which still decides the
     /// acceptance). `None`: the scalar colours too.
     pub color: Option<Linear<f32>>,
+    /// Shading (a scene's `shading` block): the gradient over the cell and the frame's
+    /// [`Normals`]. A drawn particle then carries the word of [`Normals::carried`] (its colour
+    /// value's table index and its normal code) as f32 bits instead of its colour value.
+    pub normal: Option<(Linear<[f32; 3]>, Normals)>,
+}
+
+impl CellConsts {
+    /// What a particle drawn at barycentric weights `b` with scalar `s` carries into its key:
+    /// the colour value ([`CellConsts::color`], else `s`), or with shading its word.
+    #[inline(always)]
+    pub fn carried(&self, b: [f32; 3], s: f32) -> f32 {
+        let c = self.color.as_ref().map_or(s, |c| c.at(b));
+        match &self.normal {
+            None => c,
+            Some((g, n)) => n.carried(c, g.at(b)),
+        }
+    }
 }
 
 /// What became of a candidate.
@@ -69,7 +87,8 @@ pub enum Outcome {
         index: u32,
         /// View depth (> 0).
         depth: f32,
-        /// Interpolated scalar.
+        /// What it carries ([`CellConsts::carried`]): the interpolated colour value, or with
+        /// shading its word as f32 bits.
         scalar: f32,
     },
 }
@@ -138,7 +157,7 @@ pub fn candidate_unless<const EARLY: bool>(
         }
     }
     match subpixel_index(x, y, f.width, f.height) {
-        Some(index) => Outcome::Drawn { index, depth: z, scalar: cell.color.as_ref().map_or(s, |c| c.at(b)) },
+        Some(index) => Outcome::Drawn { index, depth: z, scalar: cell.carried(b, s) },
         None => Outcome::OffScreen,
     }
 }
@@ -275,10 +294,10 @@ pub fn candidates_unless<const EARLY: bool>(
     }
     out.accepted = accepted & near & !out.hidden;
     out.drawn = out.accepted & on;
-    if let Some(c) = &cell.color {
+    if cell.color.is_some() || cell.normal.is_some() {
         for (l, (s, b)) in out.scalar.iter_mut().zip(b).enumerate() {
             if out.drawn >> l & 1 == 1 {
-                *s = c.at(b);
+                *s = cell.carried(b, *s);
             }
         }
     }
@@ -298,7 +317,7 @@ mod tests {
             [(w(4 * v + 1) * 140.0 - 20.0) * z, (w(4 * v + 2) * 100.0 - 10.0) * z, z, z]
         });
         let s = [0u32, 1, 2, 3].map(|v| w(40 + v));
-        CellConsts { cell: 5, scalar: Linear::<f32>::new(s), position: Linear::<[f32; 4]>::new(h), k: 0.8, color: None }
+        CellConsts { cell: 5, scalar: Linear::<f32>::new(s), position: Linear::<[f32; 4]>::new(h), k: 0.8, color: None, normal: None }
     }
 
     #[test]

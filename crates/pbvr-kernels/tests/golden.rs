@@ -130,6 +130,7 @@ fn whole_candidates() {
             position: Linear::<[f32; 4]>::new(std::array::from_fn(|k| arr(&c["homogeneous"][k], num))),
             k: num(&c["k"]),
             color: None,
+            normal: None,
         })
         .collect();
     let mut seen = [0usize; 3];
@@ -151,4 +152,36 @@ fn whole_candidates() {
         }
     }
     assert!(seen.iter().all(|&n| n > 0), "every outcome is exercised: {seen:?}");
+}
+
+#[test]
+fn normals_and_lighting() {
+    use pbvr_kernels::shade::{decode_normal, encode_normal, shade, Lighting};
+    let v = vectors();
+    let sh = &v["shade"];
+    for c in sh["encode"].as_array().unwrap() {
+        let g: [f32; 3] = arr(&c["gradient"], f);
+        let code = encode_normal(g, f(&c["g_min2"]));
+        assert_eq!(code, u(&c["code"]), "encode {c}");
+        let n = decode_normal(code).map(|n| n.map(f32::to_bits));
+        let want = c["normal"].as_array().map(|a| std::array::from_fn::<u32, 3, _>(|k| u(&a[k])));
+        assert_eq!(n, want, "decode {c}");
+    }
+    let num = |x: &Value| x.as_f64().unwrap() as f32;
+    for c in sh["lighting"].as_array().unwrap() {
+        let k = &c["lighting"];
+        let k = Lighting {
+            ambient: num(&k["ambient"]),
+            diffuse: num(&k["diffuse"]),
+            specular: num(&k["specular"]),
+            specular_power: num(&k["specular_power"]),
+            two_sided: k["two_sided"].as_bool().unwrap(),
+        };
+        let got = shade(arr(&c["color"], num), arr(&c["normal"], num), arr(&c["light"], num), arr(&c["view"], num), &k);
+        let want: [f32; 3] = arr(&c["output"], num);
+        for (g, w) in got.iter().zip(want) {
+            // powf may round differently from the double-precision reference (golden/README.md).
+            assert!((g - w).abs() <= 2e-6 * w.abs().max(1.0), "lighting {c}: {got:?} against {want:?}");
+        }
+    }
 }
