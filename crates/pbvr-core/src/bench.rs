@@ -129,6 +129,7 @@ pub fn roofline(r: &Prepared, kind: SplatKind, drawn: u64, ensembles: u32) -> cr
         hooks: None,
         strata: true,
         vertices: None,
+        normals: r.normals(),
     };
     // The frame's particles, in generation order, generated once outside the timing.
     let kept = Mutex::new(Vec::with_capacity(ROOFLINE_CHUNK));
@@ -158,7 +159,7 @@ pub fn roofline(r: &Prepared, kind: SplatKind, drawn: u64, ensembles: u32) -> cr
             crate::resolve::resolve_into(
                 &buffer,
                 r.view.level,
-                r.colors,
+                &r.palette(),
                 r.background,
                 r.depth_enhancement,
                 weight,

@@ -17,7 +17,10 @@ use crate::backend::{Backend, CpuBackend, Draw, Output};
 use crate::error::{Error, Result};
 use crate::mesh::{Field, Mesh};
 use crate::picture::Picture;
+use crate::prepare::gradient::{gradient_floor2, Gradients};
+use crate::prepare::lighting::FrameShading;
 use crate::prepare::{Control, Lut, PlanCache, Prepared, Progress, Scalars, View, MAX_CANDIDATES};
+use crate::scene::shading::{NormalsKind, Shading};
 use crate::scene::tf::TransferFunction;
 use crate::scene::{Mode, Scene};
 use crate::stats::{FrameAllocs, RenderStats, StageTimes};
@@ -40,6 +43,9 @@ struct Tables {
     weight: Lut<1>,
     colors: Lut<3>,
 }
+
+/// What shading's gradients were made from: the field's values, the mesh, the kind of normals.
+type GradientsKey = ((usize, usize, bool), (usize, usize), NormalsKind);
 
 /// The colour table of a transfer function, for resolving.
 pub fn color_lut(tf: &TransferFunction) -> Lut<3> {
@@ -117,6 +123,9 @@ pub struct Frame<B: Backend = CpuBackend> {
     /// opacity field's, and the colour field's when it is another.
     derived: Option<((usize, usize), Field)>,
     derived_color: Option<((usize, usize), Field)>,
+    /// Shading's gradients of the opacity field and their floor, with what they were made from
+    /// (the field's identity, the mesh's, the kind of normals).
+    gradients: Option<(GradientsKey, Gradients, f32)>,
     /// Paper mode: draw every view from the cached view-independent plan (no per-view cell work;
     /// off-screen cells are sampled too and their particles dropped at the splat, so the
     /// picture is the same bit for bit, and `cells_culled` is 0). Off (cull per view) by default;
@@ -138,6 +147,7 @@ impl<B: Backend> Frame<B> {
             tables: None,
             derived: None,
             derived_color: None,
+            gradients: None,
             reuse_paper_plan: false,
             last: None,
             visible_volume: None,
@@ -332,9 +342,10 @@ impl<B: Backend> Frame<B> {
     }
 
     /// Re-resolves the last frame's particles with `scene`'s colours, background and depth
-    /// enhancement into `out` (a colour-only edit: no new particles). Refused unless the last
-    /// frame had one ensemble and `scene` differs from it only in those (its opacity, camera,
-    /// field and knobs must be the same: otherwise render anew).
+    /// enhancement (and with shading its lighting: coefficients, light) into `out` (a
+    /// colour-only edit: no new particles). Refused unless the last frame had one ensemble and
+    /// `scene` differs from it only in those (its opacity, camera, field, knobs and, shaded,
+    /// the colour map's span must be the same: otherwise render anew).
     pub fn recolor_into(&mut self, mesh: &Mesh, scene: &Scene, out: &mut Picture) -> Result<f64> {
         let (width, height) = (scene.camera.width, scene.camera.height);
         if out.width != width || out.height != height {
@@ -350,9 +361,18 @@ impl<B: Backend> Frame<B> {
             let mut a = last.clone();
             let mut b = scene.clone();
             for s in [&mut a, &mut b] {
-                s.transfer_function.rgb_points.clear();
+                // With shading the particles carry colour table indices: the table's span stays.
+                let p = &s.transfer_function.rgb_points;
+                let span = match (s.shading.enabled, p.first(), p.last()) {
+                    (true, Some(lo), Some(hi)) => vec![(lo.0, [0.0; 3]), (hi.0, [0.0; 3])],
+                    _ => Vec::new(),
+                };
+                s.transfer_function.rgb_points = span;
                 s.background = [0.0; 3];
                 s.pbvr.depth_enhancement = false;
+                // The lighting is applied at resolve; only on/off and the normals change particles.
+                let sh = s.shading;
+                s.shading = Shading { enabled: sh.enabled, normals: sh.normals, ..Shading::default() };
             }
             a.pbvr.ensembles == 1 && a == b
         });
@@ -424,6 +444,14 @@ impl<B: Backend> Frame<B> {
         if !self.tables.as_ref().is_some_and(|t| t.key == key) {
             self.tables = Some(Tables { weight: weight_lut(tf, mode), colors: color_lut(tf), key });
         }
+        if s.shading.enabled {
+            let key = (scalars.identity(), mesh_id, s.shading.normals);
+            if !self.gradients.as_ref().is_some_and(|g| g.0 == key) {
+                self.gradients = None;
+                let g = Gradients::of(mesh, scalars, s.shading.normals);
+                self.gradients = Some((key, g, gradient_floor2(mesh, scalars)));
+            }
+        }
         let (Some(cache), Some(tables)) = (&self.cache, &self.tables) else {
             return Err(Error::Internal("plan cache or tables missing after building them".into()));
         };
@@ -431,6 +459,12 @@ impl<B: Backend> Frame<B> {
         let mut camera = s.camera;
         camera.fit_clipping(&mesh.bounds);
         let view = View::new(&camera, p.subpixel_level);
+        let shading = match (&self.gradients, s.shading.enabled) {
+            (Some((_, g, floor)), true) => {
+                Some(FrameShading::new(&s.shading, &camera, p.subpixel_level, tables.colors.table(), g, *floor))
+            }
+            _ => None,
+        };
         // The view's plan on the host, unless the backend plans views itself.
         let plan = match (self.backend.plans_views(), cache.paper_plan(), self.reuse_paper_plan) {
             (true, _, _) => None,
@@ -461,6 +495,7 @@ impl<B: Backend> Frame<B> {
             color_scalars,
             weight: &tables.weight,
             colors: &tables.colors,
+            shading,
             background: s.background.map(|c| c as f32),
             seed: p.seed,
             depth_enhancement: p.depth_enhancement,

@@ -69,6 +69,7 @@ fn scene(camera: Camera, pbvr: PbvrSettings) -> Scene {
         derived_fields: Vec::new(),
         color_field: None,
         opacity_field: None,
+        shading: Default::default(),
     }
 }
 

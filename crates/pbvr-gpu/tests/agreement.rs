@@ -147,6 +147,7 @@ fn block_scene(projection: Projection, mode: Mode) -> (Mesh, Scene) {
         derived_fields: Vec::new(),
         color_field: None,
         opacity_field: None,
+        shading: Default::default(),
     };
     (mesh, scene)
 }

@@ -63,11 +63,18 @@ impl CellConsts {
     /// the colour value ([`CellConsts::color`], else `s`), or with shading its word.
     #[inline(always)]
     pub fn carried(&self, b: [f32; 3], s: f32) -> f32 {
-        let c = self.color.as_ref().map_or(s, |c| c.at(b));
-        match &self.normal {
-            None => c,
-            Some((g, n)) => n.carried(c, g.at(b)),
-        }
+        carried(self.color.as_ref(), self.normal.as_ref(), b, s)
+    }
+}
+
+/// [`CellConsts::carried`] from its two parts (for a renderer that keeps particles without a
+/// whole cell's constants).
+#[inline(always)]
+pub fn carried(color: Option<&Linear<f32>>, normal: Option<&(Linear<[f32; 3]>, Normals)>, b: [f32; 3], s: f32) -> f32 {
+    let c = color.map_or(s, |c| c.at(b));
+    match normal {
+        None => c,
+        Some((g, n)) => n.carried(c, g.at(b)),
     }
 }
 
@@ -317,7 +324,14 @@ mod tests {
             [(w(4 * v + 1) * 140.0 - 20.0) * z, (w(4 * v + 2) * 100.0 - 10.0) * z, z, z]
         });
         let s = [0u32, 1, 2, 3].map(|v| w(40 + v));
-        CellConsts { cell: 5, scalar: Linear::<f32>::new(s), position: Linear::<[f32; 4]>::new(h), k: 0.8, color: None, normal: None }
+        CellConsts {
+            cell: 5,
+            scalar: Linear::<f32>::new(s),
+            position: Linear::<[f32; 4]>::new(h),
+            k: 0.8,
+            color: None,
+            normal: None,
+        }
     }
 
     #[test]

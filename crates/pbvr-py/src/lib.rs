@@ -793,6 +793,7 @@ fn overrides(
     layers: Option<u32>,
     size: Option<(u32, u32)>,
     depth_enhancement: Option<bool>,
+    shade: Option<bool>,
 ) -> PyResult<Overrides> {
     Ok(Overrides {
         mode: mode.map(pbvr_core::scene::overrides::parse_mode).transpose().map_err(err)?,
@@ -803,6 +804,7 @@ fn overrides(
         layers,
         size,
         depth_enhancement: depth_enhancement.unwrap_or(false),
+        shade: shade.unwrap_or(false),
     })
 }
 
@@ -810,7 +812,7 @@ fn overrides(
 /// overrides and renders (the public `pbvr.render` builds `partial`).
 #[pyfunction]
 #[pyo3(signature = (mesh, partial, mode=None, particles=None, subpixel_level=None, ensembles=None, seed=None,
-    layers=None, size=None, depth_enhancement=None, method="particles", backend="auto", threads=None))]
+    layers=None, size=None, depth_enhancement=None, shade=None, method="particles", backend="auto", threads=None))]
 #[allow(clippy::too_many_arguments)]
 fn _render(
     py: Python<'_>,
@@ -824,13 +826,14 @@ fn _render(
     layers: Option<u32>,
     size: Option<(u32, u32)>,
     depth_enhancement: Option<bool>,
+    shade: Option<bool>,
     method: &str,
     backend: &str,
     threads: Option<usize>,
 ) -> PyResult<Image> {
-    let o = overrides(mode, particles, subpixel_level, ensembles, seed, layers, size, depth_enhancement)?;
+    let o = overrides(mode, particles, subpixel_level, ensembles, seed, layers, size, depth_enhancement, shade)?;
     let mut spec = SceneSpec::parse(partial, Path::new(".")).map_err(err)?;
-    o.apply_settings(&mut spec.pbvr).map_err(err)?;
+    o.apply_spec(&mut spec).map_err(err)?;
     let size = o.checked_size().map_err(err)?;
     let m = py.detach(|| with_derived(mesh.mesh.clone(), &spec))?;
     let (scene, _) = spec.complete(&m, mesh.cells_in, size).map_err(err)?;
@@ -842,7 +845,7 @@ fn _render(
 /// settings applied, the mesh loaded (unless `mesh` is given), the scene completed with the size.
 #[pyfunction]
 #[pyo3(signature = (scene, mesh=None, mode=None, particles=None, subpixel_level=None, ensembles=None, seed=None,
-    layers=None, size=None, depth_enhancement=None, method="particles", backend="auto", threads=None))]
+    layers=None, size=None, depth_enhancement=None, shade=None, method="particles", backend="auto", threads=None))]
 #[allow(clippy::too_many_arguments)]
 fn _render_scene(
     py: Python<'_>,
@@ -856,13 +859,14 @@ fn _render_scene(
     layers: Option<u32>,
     size: Option<(u32, u32)>,
     depth_enhancement: Option<bool>,
+    shade: Option<bool>,
     method: &str,
     backend: &str,
     threads: Option<usize>,
 ) -> PyResult<Image> {
-    let o = overrides(mode, particles, subpixel_level, ensembles, seed, layers, size, depth_enhancement)?;
+    let o = overrides(mode, particles, subpixel_level, ensembles, seed, layers, size, depth_enhancement, shade)?;
     let mut spec = spec_of(py, scene)?;
-    o.apply_settings(&mut spec.pbvr).map_err(err)?;
+    o.apply_spec(&mut spec).map_err(err)?;
     let size = o.checked_size().map_err(err)?;
     let (m, cells_in) = match mesh {
         Some(m) => (m.mesh.clone(), m.cells_in),
@@ -897,7 +901,7 @@ fn spec_of(py: Python<'_>, scene: &Bound<'_, PyAny>) -> PyResult<SceneSpec> {
 /// [--range all] -o PATTERN` (pbvr_core::series): the paths written, in order.
 #[pyfunction]
 #[pyo3(signature = (scene, output, time="all", range_all=false, mode=None, particles=None, subpixel_level=None,
-    ensembles=None, seed=None, layers=None, size=None, depth_enhancement=None, threads=None))]
+    ensembles=None, seed=None, layers=None, size=None, depth_enhancement=None, shade=None, threads=None))]
 #[allow(clippy::too_many_arguments)]
 fn _render_series(
     py: Python<'_>,
@@ -913,12 +917,13 @@ fn _render_series(
     layers: Option<u32>,
     size: Option<(u32, u32)>,
     depth_enhancement: Option<bool>,
+    shade: Option<bool>,
     threads: Option<usize>,
 ) -> PyResult<Vec<PathBuf>> {
     use pbvr_core::series::{self, Series, Steps};
-    let o = overrides(mode, particles, subpixel_level, ensembles, seed, layers, size, depth_enhancement)?;
+    let o = overrides(mode, particles, subpixel_level, ensembles, seed, layers, size, depth_enhancement, shade)?;
     let mut spec = spec_of(py, scene)?;
-    o.apply_settings(&mut spec.pbvr).map_err(err)?;
+    o.apply_spec(&mut spec).map_err(err)?;
     let size = o.checked_size().map_err(err)?;
     let which = Steps::parse(time).map_err(err)?;
     interruptible(py, move |cancel| {
@@ -953,7 +958,8 @@ fn _render_series(
 /// report as JSON text.
 #[pyfunction]
 #[pyo3(signature = (scene, output, orbit=None, frames=None, fps=12.0, range_all=false, mode=None, particles=None,
-    subpixel_level=None, ensembles=None, seed=None, layers=None, size=None, depth_enhancement=None, threads=None))]
+    subpixel_level=None, ensembles=None, seed=None, layers=None, size=None, depth_enhancement=None, shade=None,
+    threads=None))]
 #[allow(clippy::too_many_arguments)]
 fn _movie(
     py: Python<'_>,
@@ -971,12 +977,13 @@ fn _movie(
     layers: Option<u32>,
     size: Option<(u32, u32)>,
     depth_enhancement: Option<bool>,
+    shade: Option<bool>,
     threads: Option<usize>,
 ) -> PyResult<String> {
     use pbvr_core::movie::{self, Plan, Source};
-    let o = overrides(mode, particles, subpixel_level, ensembles, seed, layers, size, depth_enhancement)?;
+    let o = overrides(mode, particles, subpixel_level, ensembles, seed, layers, size, depth_enhancement, shade)?;
     let mut spec = spec_of(py, scene)?;
-    o.apply_settings(&mut spec.pbvr).map_err(err)?;
+    o.apply_spec(&mut spec).map_err(err)?;
     let size = o.checked_size().map_err(err)?;
     movie::Format::of(&output).map_err(err)?;
     let report = interruptible(py, move |cancel| {

@@ -68,7 +68,7 @@ pub fn run(a: Args) -> Result<()> {
         true => SceneSpec::load(&a.scene)?,
         false => SceneSpec::bare(&a.scene),
     };
-    a.overrides.apply_settings(&mut spec.pbvr)?;
+    a.overrides.apply_spec(&mut spec)?;
     let size = a.overrides.size()?;
     let kind = if a.splat == "atomic" { SplatKind::Atomic } else { SplatKind::Binned };
     let t = Instant::now();

@@ -61,7 +61,7 @@ pub fn run(a: Args) -> Result<()> {
     let is_scene = crate::cmd::render::is_scene_file(&a.scene)?;
     let mut spec = if is_scene { SceneSpec::load(&a.scene)? } else { SceneSpec::bare(&a.scene) };
     a.fields.apply(&mut spec)?;
-    a.overrides.apply_settings(&mut spec.pbvr)?;
+    a.overrides.apply_spec(&mut spec)?;
     let size = a.overrides.size()?;
     let mesh_path = spec.mesh.clone().context("scene: key 'mesh': missing")?;
     let t = Instant::now();

@@ -1,10 +1,11 @@
 //! The flags that override a scene's `pbvr` block and image size (`--mode`, `--particles`,
-//! `--subpixel-level`, `--ensembles`, `--seed`, `--layers`, `--size`, `--depth-enhancement`,
+//! `--subpixel-level`, `--ensembles`, `--seed`, `--layers`, `--size`, `--depth-enhancement`, `--shade`,
 //! `--threads`, `--backend`), shared by `render`, `demo`, `bench` and `--mpi`; the checks
 //! themselves are pbvr-core's (`pbvr_core::Overrides`).
 
 use anyhow::{Context, Result};
-use pbvr_core::{PbvrSettings, Scene};
+use pbvr_core::scene::SceneSpec;
+use pbvr_core::Scene;
 
 /// Overrides of the scene's `pbvr` block and image size, shared by `render` and `demo`.
 #[derive(clap::Args, Clone, Debug, Default)]
@@ -33,6 +34,10 @@ pub struct Overrides {
     /// Blend farther subpixels of a pixel towards the background (paper §3.3).
     #[arg(long)]
     pub depth_enhancement: bool,
+    /// Light the particles by the field's gradient (the scene's `shading` block, or VTK's
+    /// defaults: headlight, ambient 0.1, diffuse 0.7, specular 0.2, power 10; docs/rendering.md).
+    #[arg(long)]
+    pub shade: bool,
     /// Worker threads (default: all cores).
     #[arg(long)]
     pub threads: Option<usize>,
@@ -62,6 +67,7 @@ impl Overrides {
             layers: self.layers,
             size,
             depth_enhancement: self.depth_enhancement,
+            shade: self.shade,
         })
     }
 
@@ -75,8 +81,9 @@ impl Overrides {
         Ok(self.core()?.checked_size()?)
     }
 
-    /// Applies every override but the size to the renderer's knobs.
-    pub fn apply_settings(&self, p: &mut PbvrSettings) -> Result<()> {
-        Ok(self.core()?.apply_settings(p)?)
+    /// Applies every override but the size to a scene still to be completed (its knobs and
+    /// shading).
+    pub fn apply_spec(&self, spec: &mut SceneSpec) -> Result<()> {
+        Ok(self.core()?.apply_spec(spec)?)
     }
 }

@@ -365,7 +365,7 @@ pub fn run(a: Args) -> Result<()> {
     }
     let mut spec = if is_scene_file(&a.scene)? { SceneSpec::load(&a.scene)? } else { SceneSpec::bare(&a.scene) };
     a.fields.apply(&mut spec)?;
-    a.overrides.apply_settings(&mut spec.pbvr)?;
+    a.overrides.apply_spec(&mut spec)?;
     let size = a.overrides.size()?;
     if a.mpi {
         #[cfg(feature = "mpi")]

@@ -75,8 +75,9 @@ pub struct CpuBackend {
 }
 
 /// What a record of kept particles was made from: the plan's id, the seed, the ensemble, and
-/// the colour field the particles carry (its identity, when it is not the plan's scalar).
-type KeptId = (u64, u32, u32, Option<(usize, usize, bool)>);
+/// what the particles carry — the colour field (its identity, when it is not the plan's
+/// scalar) and with shading the words' inputs (`FrameShading::identity`).
+type KeptId = (u64, u32, u32, (Option<(usize, usize, bool)>, Option<(usize, [u32; 3])>));
 
 /// What one draw does: place kept particles, or generate the plan's candidates (with the
 /// occlusion tiles when culling).
@@ -309,14 +310,14 @@ impl CpuBackend {
                 b,
                 level,
                 frame.beta,
-                frame.colors,
+                &frame.palette(),
                 frame.background,
                 frame.depth_enhancement,
                 weight,
                 acc,
             ),
             (None, Some(b)) if b.width == w && b.height == h && frame.layers <= 1 => {
-                resolve_into(b, level, frame.colors, frame.background, frame.depth_enhancement, weight, acc)
+                resolve_into(b, level, &frame.palette(), frame.background, frame.depth_enhancement, weight, acc)
             }
             _ => return Err(Error::Refused("nothing of this size and layer count was drawn to resolve again".into())),
         }
@@ -487,6 +488,7 @@ impl CpuBackend {
             hooks: Some(frame),
             strata: self.strata,
             vertices: Some(&self.vertices),
+            normals: frame.normals(),
         };
         let offsets: &[u64] = match (&owned, kept) {
             (Some(v), _) => v,
@@ -495,7 +497,9 @@ impl CpuBackend {
         };
         // Paper mode, cached plan: place the kept particles, recording them first if need be.
         let plan = frame.host_plan()?;
-        let color = frame.color_scalars.map(|c| c.identity());
+        // What the particles carry: the colour field's values, or with shading words that
+        // depend on the gradients, the colour table and the floor too.
+        let color = (frame.color_scalars.map(|c| c.identity()), frame.shading.map(|s| s.identity()));
         let id = (plan.id, frame.seed, ensemble, color);
         let paper = self.keep && kept.is_some() && plan.mode == crate::scene::Mode::Paper;
         if paper && !self.kept.iter().any(|k| k.0 == id) && !self.declined.contains(&id) {

@@ -12,6 +12,8 @@
 //!   bound ρ_max, accepted with ρ(x)/ρ_max.
 
 pub mod clip;
+pub mod gradient;
+pub mod lighting;
 pub mod lut;
 mod plan;
 mod prepared;

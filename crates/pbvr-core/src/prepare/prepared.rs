@@ -76,6 +76,9 @@ pub struct Prepared<'a> {
     pub weight: &'a Lut<1>,
     /// Colour table.
     pub colors: &'a Lut<3>,
+    /// Shading (the scene's `shading` block on): the particles carry normals and the resolve
+    /// lights them. `None`: unshaded.
+    pub shading: Option<super::lighting::FrameShading<'a>>,
     /// Background, linear RGB.
     pub background: [f32; 3],
     /// Seed of the random streams.
@@ -108,6 +111,16 @@ impl Prepared<'_> {
         self.plan.as_deref().ok_or_else(|| {
             crate::Error::Internal("this frame has no host plan: its backend plans views on its device".into())
         })
+    }
+
+    /// What the sampler needs for shading: the gradients and the normal rule.
+    pub fn normals(&self) -> Option<(&super::gradient::Gradients, pbvr_kernels::shade::Normals)> {
+        self.shading.map(|s| (s.gradients, s.normals))
+    }
+
+    /// How the resolve colours a subpixel's particle.
+    pub fn palette(&self) -> crate::resolve::Palette<'_> {
+        crate::resolve::Palette { colors: self.colors, shading: self.shading.as_ref() }
     }
 
     /// Reports `n` more candidates done to the progress hook.

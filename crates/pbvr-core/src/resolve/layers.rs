@@ -6,8 +6,7 @@
 //! Depth enhancement uses each subpixel's nearest depth for ζ (as the plain
 //! resolve) and blends the subpixel's composite towards the background by it.
 
-use super::{depth_range, zeta_blend};
-use crate::prepare::Lut;
+use super::{depth_range, zeta_blend, Palette};
 use crate::splat::layers::LayerBuffer;
 use crate::splat::{unpack, EMPTY};
 use rayon::prelude::*;
@@ -19,8 +18,9 @@ pub fn composite(
     slots: impl Iterator<Item = u64>,
     layers: u32,
     beta: f32,
-    colors: &Lut<3>,
+    colors: &Palette<'_>,
     background: [f32; 3],
+    at: (u32, u32),
 ) -> [f32; 3] {
     let mut c = [0.0f32; 3];
     let mut t = 1.0f32;
@@ -31,7 +31,7 @@ pub fn composite(
         }
         n += 1;
         let w = pbvr_kernels::resolve::layer_weight(n, layers, beta, t);
-        let col = colors.eval(unpack(key).1);
+        let col = colors.color(unpack(key).1, at.0, at.1);
         for i in 0..3 {
             c[i] += w * col[i];
         }
@@ -52,7 +52,7 @@ pub fn resolve_layers_into(
     buffer: &LayerBuffer,
     level: u32,
     beta: f32,
-    colors: &Lut<3>,
+    colors: &Palette<'_>,
     background: [f32; 3],
     depth_enhancement: bool,
     weight: f32,
@@ -70,7 +70,7 @@ pub fn resolve_layers_into(
             for sy in 0..l {
                 for sx in 0..l {
                     let (x, y) = ((px * l + sx) as u32, (py * l + sy) as u32);
-                    let mut c = composite(buffer.slots(x, y), k, beta, colors, background);
+                    let mut c = composite(buffer.slots(x, y), k, beta, colors, background, (x, y));
                     if depth_enhancement {
                         let key = nearest(x as usize, y as usize);
                         if key != EMPTY {
@@ -96,20 +96,21 @@ mod tests {
 
     #[test]
     fn compositing_weights_sum_to_one() {
-        let white = Lut::new(0.0, 1.0, |_| [1.0, 1.0, 1.0]);
+        let table = crate::prepare::Lut::new(0.0, 1.0, |_| [1.0, 1.0, 1.0]);
+        let white = Palette { colors: &table, shading: None };
         let bg = [0.0; 3];
         let keys = |n: usize| (0..n).map(|i| pack(1.0 + i as f32, 0.5)).chain(std::iter::repeat(EMPTY));
         // Two of four slots at β = 0.25: coverage 1 − 0.75².
-        let c = composite(keys(2).take(4), 4, 0.25, &white, bg);
+        let c = composite(keys(2).take(4), 4, 0.25, &white, bg, (0, 0));
         assert!((c[0] - (1.0 - 0.5625)).abs() < 1e-6, "{c:?}");
         // All four full: the last absorbs, coverage 1.
-        let c = composite(keys(4).take(4), 4, 0.25, &white, bg);
+        let c = composite(keys(4).take(4), 4, 0.25, &white, bg, (0, 0));
         assert!((c[0] - 1.0).abs() < 1e-6, "{c:?}");
         // Empty: background.
-        let c = composite(keys(0).take(3), 3, 0.5, &white, [0.2, 0.3, 0.4]);
+        let c = composite(keys(0).take(3), 3, 0.5, &white, [0.2, 0.3, 0.4], (0, 0));
         assert_eq!(c, [0.2, 0.3, 0.4]);
         // One layer at β = 1 is the nearest particle's colour (the plain resolve).
-        let c = composite(keys(1).take(1), 1, 1.0, &white, [0.2; 3]);
+        let c = composite(keys(1).take(1), 1, 1.0, &white, [0.2; 3], (0, 0));
         assert_eq!(c, [1.0; 3]);
     }
 }

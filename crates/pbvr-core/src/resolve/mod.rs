@@ -9,6 +9,7 @@
 
 pub mod layers;
 
+use crate::prepare::lighting::FrameShading;
 use crate::prepare::Lut;
 use crate::splat::{unpack, SplatBuffer, EMPTY};
 use rayon::prelude::*;
@@ -32,6 +33,33 @@ pub fn depth_range(l: usize, px: usize, py: usize, nearest: impl Fn(usize, usize
 
 pub use pbvr_kernels::resolve::zeta_blend;
 
+/// How a subpixel's particle gets its colour: the colour table at the scalar it carries, or
+/// with shading the table's entry at its index, lit by its normal (`pbvr_kernels::shade`; a
+/// particle without a normal keeps the entry's colour).
+#[derive(Clone, Copy, Debug)]
+pub struct Palette<'a> {
+    /// The colour table.
+    pub colors: &'a Lut<3>,
+    /// The frame's lighting, when shaded.
+    pub shading: Option<&'a FrameShading<'a>>,
+}
+
+impl Palette<'_> {
+    /// The colour of the particle carrying `carried` on subpixel (x, y).
+    #[inline(always)]
+    pub fn color(&self, carried: f32, x: u32, y: u32) -> [f32; 3] {
+        let Some(sh) = self.shading else {
+            return self.colors.eval(carried);
+        };
+        let (index, code) = pbvr_kernels::shade::unword(carried.to_bits());
+        let c = self.colors.values()[index as usize];
+        match pbvr_kernels::shade::decode_normal(code) {
+            None => c,
+            Some(n) => pbvr_kernels::shade::shade(c, n, sh.light, sh.eye.towards(x, y), &sh.lighting),
+        }
+    }
+}
+
 /// The sum of pixel (`px`, `py`)'s l × l subpixel colours, row by row: each the colour of its
 /// particle's scalar (blended by ζ with `depth_enhancement`) or the background when empty.
 #[inline]
@@ -40,7 +68,7 @@ pub fn pixel_sum(
     l: usize,
     px: usize,
     py: usize,
-    colors: &Lut<3>,
+    colors: &Palette<'_>,
     background: [f32; 3],
     depth_enhancement: bool,
 ) -> [f32; 3] {
@@ -52,12 +80,13 @@ pub fn pixel_sum(
     let mut sum = [0.0f32; 3];
     for sy in 0..l {
         for sx in 0..l {
-            let k = buffer.get((px * l + sx) as u32, (py * l + sy) as u32);
+            let (x, y) = ((px * l + sx) as u32, (py * l + sy) as u32);
+            let k = buffer.get(x, y);
             let c = if k == EMPTY {
                 background
             } else {
                 let (z, s) = unpack(k);
-                let c = colors.eval(s);
+                let c = colors.color(s, x, y);
                 if depth_enhancement {
                     zeta_blend(c, z, zmin, zmax, background)
                 } else {
@@ -82,7 +111,7 @@ pub fn pixel_sum(
 pub fn resolve_into(
     buffer: &SplatBuffer,
     level: u32,
-    colors: &Lut<3>,
+    colors: &Palette<'_>,
     background: [f32; 3],
     depth_enhancement: bool,
     weight: f32,
@@ -124,7 +153,7 @@ mod tests {
     fn reference(
         buffer: &SplatBuffer,
         level: u32,
-        colors: &Lut<3>,
+        colors: &Palette<'_>,
         bg: [f32; 3],
         de: bool,
         weight: f32,
@@ -146,7 +175,8 @@ mod tests {
 
     #[test]
     fn empty_pixels_resolve_as_every_subpixel_would() {
-        let colors = Lut::new(0.0, 1.0, |s| [s, 1.0 - s, 0.25 + 0.5 * s * s]);
+        let table = Lut::new(0.0, 1.0, |s| [s, 1.0 - s, 0.25 + 0.5 * s * s]);
+        let colors = Palette { colors: &table, shading: None };
         for (level, (w, h), n) in
             [(1u32, (37u32, 23u32), 90u32), (2, (40, 30), 300), (5, (33, 21), 400), (3, (16, 16), 0)]
         {

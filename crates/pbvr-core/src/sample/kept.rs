@@ -16,7 +16,7 @@ use super::{SampleStats, Sampler, Sink, PAPER};
 use crate::prepare::{Plan, CHUNK, WHOLE};
 use crate::splat::{pack, Splat};
 use pbvr_kernels::fold::Linear;
-use pbvr_kernels::particle::{paper_accepted, place, Placed};
+use pbvr_kernels::particle::{carried, paper_accepted, place, Placed};
 use rayon::prelude::*;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 
@@ -45,8 +45,8 @@ pub struct Kept {
     starts: Vec<u32>,
     /// Per particle: its barycentric weights (of vertices 1..3) in its cell.
     bary: Vec<[f32; 3]>,
-    /// Per particle: the scalar it carries into the key (the colour field's value where the
-    /// scene colours by another field than its opacity).
+    /// Per particle: what it carries into the key (the colour field's value where the scene
+    /// colours by another field than its opacity; with shading its word, as f32 bits).
     scalar: Vec<f32>,
     /// Candidates the particles were accepted from.
     candidates: u64,
@@ -97,13 +97,14 @@ impl Kept {
                         let cell = plan.cells[i];
                         let scalar = Linear::<f32>::new(sampler.scalars.at(sampler.mesh, cell as usize));
                         let color = sampler.color_of(cell).map(Linear::<f32>::new);
+                        let normal = sampler.normal_of(cell, |g| g);
                         let (word, k) = (plan.word(i), plan.accept[i]);
                         let before = part.bary.len();
                         for j in (at - offsets[i]) as u32..(cell_end - offsets[i]) as u32 {
                             if let Some((b, s)) = paper_accepted(sampler.seed, ensemble, word, &scalar, k, j, weight) {
                                 part.bary.push(b);
-                                // The value a drawn particle carries (CellConsts::color).
-                                part.scalar.push(color.as_ref().map_or(s, |c| c.at(b)));
+                                // What a drawn particle carries (CellConsts::carried).
+                                part.scalar.push(carried(color.as_ref(), normal.as_ref(), b, s));
                             }
                         }
                         let n = (part.bary.len() - before) as u32;

@@ -9,6 +9,7 @@
 //! paper mode's accepted particles where a backend keeps them ([`kept`]).
 
 use crate::mesh::Mesh;
+use crate::prepare::gradient::Gradients;
 use crate::prepare::{Lut, Plan, Scalars, ScreenRect, View, CHUNK, WHOLE};
 use crate::scene::Mode;
 use crate::splat::layers::SplatTarget;
@@ -18,6 +19,7 @@ use glam::DVec3;
 use pbvr_kernels::accept::Perspective;
 use pbvr_kernels::fold::Linear;
 use pbvr_kernels::particle::{candidate_unless, candidates_unless, CellConsts, Density, FrameConsts, Outcome, LANES};
+use pbvr_kernels::shade::Normals;
 use rayon::prelude::*;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
@@ -114,6 +116,17 @@ pub struct Sampler<'a> {
     /// The mesh's points in this view ([`project_vertices`]), when the caller made them: whole
     /// cells then read their vertices' coordinates instead of projecting them.
     pub vertices: Option<&'a [[f32; 4]]>,
+    /// Shading: the opacity field's gradients and the frame's normal rule; drawn particles then
+    /// carry their colour index and normal code (`pbvr_kernels::shade`).
+    pub normals: Option<(&'a Gradients, Normals)>,
+}
+
+/// Three-component vertex values (gradients) through a map of four-vertex scalars (a piece's
+/// or a node's weights), component by component.
+#[inline]
+pub(crate) fn map3(g: [[f32; 3]; 4], f: impl Fn([f32; 4]) -> [f32; 4]) -> [[f32; 3]; 4] {
+    let c = [0, 1, 2].map(|k| f(g.map(|v| v[k])));
+    std::array::from_fn(|v| [c[0][v], c[1][v], c[2][v]])
 }
 
 /// The mesh's points projected to homogeneous subpixel coordinates (X·w, Y·w, z, w) of `view`
@@ -149,19 +162,38 @@ impl Sampler<'_> {
                     position: Linear::<[f32; 4]>::new(h),
                     k,
                     color: self.color_of(cell).map(Linear::<f32>::new),
+                    normal: self.normal_of(cell, |g| g),
                 };
                 return (g, h);
             }
         }
-        let (points, scalar, color) = if piece == WHOLE {
+        let (points, scalar, color, normal) = if piece == WHOLE {
             let t = self.mesh.tets[cell as usize];
-            (t.map(|v| self.mesh.point(v)), self.scalars.at(self.mesh, cell as usize), self.color_of(cell))
+            let normal = self.normal_of(cell, |g| g);
+            (t.map(|v| self.mesh.point(v)), self.scalars.at(self.mesh, cell as usize), self.color_of(cell), normal)
         } else {
             let p = &plan.pieces[piece as usize];
-            (p.points, p.scalars(self.scalars.at(self.mesh, cell as usize)), self.color_of(cell).map(|c| p.scalars(c)))
+            let normal = self.normal_of(cell, |g| map3(g, |v| p.scalars(v)));
+            (
+                p.points,
+                p.scalars(self.scalars.at(self.mesh, cell as usize)),
+                self.color_of(cell).map(|c| p.scalars(c)),
+                normal,
+            )
         };
         // The hash's cell word: the global cell id when the mesh carries one (MPI pieces).
-        self.consts(plan.word(i), &points, scalar, color, k)
+        self.consts(plan.word(i), &points, scalar, color, normal, k)
+    }
+
+    /// Shading's gradient over cell `cell` (its vertex gradients through `map`: a piece's or a
+    /// node's weights) with the frame's normal rule, when the frame is shaded.
+    #[inline(always)]
+    pub(crate) fn normal_of(
+        &self,
+        cell: u32,
+        map: impl Fn([[f32; 3]; 4]) -> [[f32; 3]; 4],
+    ) -> Option<(Linear<[f32; 3]>, Normals)> {
+        self.normals.map(|(g, n)| (Linear::<[f32; 3]>::new(map(g.at(self.mesh, cell as usize))), n))
     }
 
     /// The colour field at cell `cell`'s vertices, when it is not the scalar.
@@ -179,10 +211,11 @@ impl Sampler<'_> {
         points: &[[f64; 3]; 4],
         scalar: [f32; 4],
         color: Option<[f32; 4]>,
+        normal: Option<(Linear<[f32; 3]>, Normals)>,
         k: f32,
     ) -> (CellConsts, [[f32; 4]; 4]) {
         let h = points.map(|p| (self.view.m * DVec3::from(p).extend(1.0)).to_array());
-        self.consts_of(word, &h, scalar, color, k)
+        self.consts_of(word, &h, scalar, color, normal, k)
     }
 
     /// [`Sampler::consts`] from the f64 homogeneous subpixel vertices `h`.
@@ -193,6 +226,7 @@ impl Sampler<'_> {
         h: &[[f64; 4]; 4],
         scalar: [f32; 4],
         color: Option<[f32; 4]>,
+        normal: Option<(Linear<[f32; 3]>, Normals)>,
         k: f32,
     ) -> (CellConsts, [[f32; 4]; 4]) {
         let h = h.map(|v| v.map(|c| c as f32));
@@ -202,6 +236,7 @@ impl Sampler<'_> {
             position: Linear::<[f32; 4]>::new(h),
             k,
             color: color.map(Linear::<f32>::new),
+            normal,
         };
         (g, h)
     }
@@ -680,6 +715,7 @@ mod tests {
             hooks: None,
             strata: true,
             vertices: None,
+            normals: None,
         };
         // Independent projection: glam's right-handed look-at and OpenGL perspective, NDC to subpixels.
         let (w, h, l) = (cam.width as f32, cam.height as f32, 3.0f32);

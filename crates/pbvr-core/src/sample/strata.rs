@@ -180,6 +180,8 @@ thread_local! {
 /// What every node of one entry shares.
 struct Entry<'a> {
     word: u32,
+    /// The mesh's tetrahedron.
+    cell: u32,
     k: f32,
     cell_scalar: [f32; 4],
     /// The colour field at the cell's vertices, when it is not the scalar.
@@ -227,6 +229,7 @@ impl Sampler<'_> {
         let later = pass.bucket.later.map(|l| (l, pass.bucket.index));
         let entry = Entry {
             word: plan.word(i),
+            cell: plan.cells[i],
             k: plan.accept[i],
             cell_scalar: self.scalars.at(self.mesh, plan.cells[i] as usize),
             cell_color: self.color_of(plan.cells[i]),
@@ -285,7 +288,8 @@ impl Sampler<'_> {
         if !split {
             let scalar = scalars_at(&node.weights, entry.cell_scalar);
             let color = entry.cell_color.map(|c| scalars_at(&node.weights, c));
-            let (g, _) = self.consts_of(entry.word, &node.h, scalar, color, entry.k);
+            let normal = self.normal_of(entry.cell, |g| super::map3(g, |v| scalars_at(&node.weights, v)));
+            let (g, _) = self.consts_of(entry.word, &node.h, scalar, color, normal, entry.k);
             self.run_cell::<KIND, S>(node.stream, &g, 0..n, entry.early, sink, st);
             return;
         }

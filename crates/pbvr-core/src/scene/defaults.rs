@@ -207,6 +207,7 @@ impl SceneSpec {
             derived_fields: self.derived_fields.clone(),
             color_field: self.color_field.clone(),
             opacity_field: self.opacity_field.clone(),
+            shading: self.shading,
         };
         // Every front end completes its scene here: the limits (buffer sizes included) are
         // checked before any buffer is made.
@@ -279,6 +280,9 @@ pub fn to_json(scene: &Scene, mesh: &str) -> serde_json::Value {
             v[k] = json!(f);
         }
     }
+    if scene.shading.enabled {
+        v["shading"] = scene.shading.to_json();
+    }
     if !scene.derived_fields.is_empty() {
         let derived: serde_json::Map<String, serde_json::Value> =
             scene.derived_fields.iter().map(|(n, e)| (n.clone(), json!(e))).collect();
@@ -299,6 +303,7 @@ pub fn to_json_text(scene: &Scene, mesh: &str) -> String {
         "camera",
         "image",
         "transfer_function",
+        "shading",
         "pbvr",
     ];
     let lines: Vec<String> =

@@ -9,6 +9,7 @@ pub mod defaults;
 pub mod diagnose;
 pub mod overrides;
 pub mod presets;
+pub mod shading;
 pub mod tf;
 
 use crate::error::{Error, Result};
@@ -99,6 +100,8 @@ pub struct Scene {
     /// `opacity_field`: the field that decides where particles are (Eq. 1, the opacity
     /// bounds, the acceptance), when not `field`.
     pub opacity_field: Option<String>,
+    /// `shading`: lighting by the opacity field's gradient (off unless the block is given).
+    pub shading: shading::Shading,
 }
 
 fn obj<'a>(v: &'a Value, key: &str) -> Result<&'a Map<String, Value>> {
@@ -171,6 +174,7 @@ impl Scene {
             derived_fields: Vec::new(),
             color_field: None,
             opacity_field: None,
+            shading: shading::Shading::default(),
         }
     }
 
@@ -281,6 +285,8 @@ pub struct SceneSpec {
     pub color_field: Option<String>,
     /// `opacity_field`.
     pub opacity_field: Option<String>,
+    /// `shading` (off when the block is missing).
+    pub shading: shading::Shading,
 }
 
 impl Default for SceneSpec {
@@ -297,6 +303,7 @@ impl Default for SceneSpec {
             derived_fields: Vec::new(),
             color_field: None,
             opacity_field: None,
+            shading: shading::Shading::default(),
         }
     }
 }
@@ -356,6 +363,7 @@ impl SceneSpec {
             derived_fields: self.derived_fields,
             color_field: self.color_field,
             opacity_field: self.opacity_field,
+            shading: self.shading,
         };
         limits::check_scene(&scene)?;
         Ok(scene)
@@ -382,8 +390,13 @@ impl SceneSpec {
                 "colormap",
                 "pbvr",
                 "derived_fields",
+                "shading",
             ],
         )?;
+        let shading = match r.get("shading") {
+            None => shading::Shading::default(),
+            Some(v) => shading::Shading::parse(v)?,
+        };
         let derived_fields = match r.get("derived_fields") {
             None => Vec::new(),
             Some(v) => {
@@ -613,6 +626,7 @@ impl SceneSpec {
             derived_fields,
             color_field,
             opacity_field,
+            shading,
         })
     }
 }

@@ -1,11 +1,11 @@
 //! Overrides of a scene's renderer knobs and image size, one definition for
 //! every front end: `pbvr render`'s flags (`--mode --particles
-//! --subpixel-level --ensembles --seed --layers --size --depth-enhancement`)
+//! --subpixel-level --ensembles --seed --layers --size --depth-enhancement --shade`)
 //! and the Python bindings' keyword arguments of the same names. Values are
 //! checked against [`crate::limits`] here, so both refuse the same way.
 
 use super::camera::Camera;
-use super::{Mode, PbvrSettings, Scene};
+use super::{Mode, PbvrSettings, Scene, SceneSpec};
 use crate::error::{Error, Result};
 use crate::limits;
 
@@ -28,6 +28,8 @@ pub struct Overrides {
     pub size: Option<(u32, u32)>,
     /// Turn depth enhancement on.
     pub depth_enhancement: bool,
+    /// Turn shading on (the scene's `shading` block, or its defaults).
+    pub shade: bool,
 }
 
 fn check<T: PartialOrd + std::fmt::Display + Copy>(name: &str, v: T, lo: T, hi: T) -> Result<T> {
@@ -44,6 +46,9 @@ impl Overrides {
     /// too), so a front end refuses it before anything is allocated.
     pub fn apply(&self, scene: &mut Scene) -> Result<()> {
         self.apply_settings(&mut scene.pbvr)?;
+        if self.shade {
+            scene.shading.enabled = true;
+        }
         if let Some((w, h)) = self.checked_size()? {
             let c = scene.camera;
             scene.camera = Camera::new(c.position, c.focal_point, c.view_up, c.projection, w, h)?;
@@ -60,6 +65,16 @@ impl Overrides {
             return Err(Error::Refused(format!("size {w}x{h}: each side must be 1..={side}")));
         }
         Ok(Some((w, h)))
+    }
+
+    /// Applies every override but the size to a scene still to be completed from its mesh
+    /// (its knobs and its shading).
+    pub fn apply_spec(&self, spec: &mut SceneSpec) -> Result<()> {
+        self.apply_settings(&mut spec.pbvr)?;
+        if self.shade {
+            spec.shading.enabled = true;
+        }
+        Ok(())
     }
 
     /// Applies every override but the size to the renderer's knobs, refusing values outside

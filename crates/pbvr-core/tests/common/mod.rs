@@ -34,6 +34,7 @@ pub fn scene(camera: Camera, tf: TransferFunction, pbvr: PbvrSettings) -> Scene 
         derived_fields: Vec::new(),
         color_field: None,
         opacity_field: None,
+        shading: Default::default(),
     }
 }
 

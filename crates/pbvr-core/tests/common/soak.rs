@@ -175,6 +175,7 @@ impl Scenes {
                 derived_fields: Vec::new(),
                 color_field: None,
                 opacity_field: None,
+                shading: Default::default(),
             },
         )
     }

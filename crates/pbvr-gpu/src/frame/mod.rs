@@ -488,6 +488,12 @@ impl GpuBackend {
                 advice: "use --backend cpu for that pair (or average the cell field to the points)",
             });
         }
+        if r.shading.is_some() {
+            return Err(GpuError::Unsupported {
+                what: "shading (the scene's shading block)".into(),
+                advice: "use --backend cpu to shade",
+            });
+        }
         Ok(())
     }
 
