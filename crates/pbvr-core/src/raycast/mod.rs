@@ -30,6 +30,7 @@ mod topology;
 use crate::error::{Error, Result};
 use crate::mesh::{Location, Mesh};
 use crate::picture::Picture;
+use crate::prepare::gradient::{gradient_floor2, Gradients};
 use crate::scene::camera::Projection;
 use crate::scene::Scene;
 use glam::DVec3;
@@ -252,8 +253,24 @@ pub fn render_with(
             }
         }
     };
+    // Shading: the same gradients and light as the particles' (prepare::gradient, lighting).
+    let gradients = scene.shading.enabled.then(|| {
+        let scalars = match field.location {
+            Location::Point => crate::prepare::Scalars::Point(&field.values),
+            Location::Cell => crate::prepare::Scalars::Cell(&field.values),
+        };
+        let g = Gradients::of(mesh, scalars, scene.shading.normals);
+        (g, gradient_floor2(mesh, scalars))
+    });
+    let shade = gradients.as_ref().map(|(g, floor)| RayShade {
+        gradients: g,
+        floor2: *floor,
+        lighting: scene.shading.lighting(),
+        light: crate::prepare::lighting::towards_light(&scene.shading, &cam).to_array().map(|c| c as f32),
+    });
     let tracer = Tracer {
         mesh,
+        shade,
         values: &field.values,
         cell: field.location == Location::Cell,
         colors: color.as_ref().map(|c| (&c.values[..], c.location == Location::Cell)),
@@ -314,8 +331,53 @@ struct Scratch {
     splits: Vec<f64>,
 }
 
+/// A shaded ray cast's lighting: the opacity field's gradients (as the particles'), their
+/// floor, the coefficients and the world direction towards the light.
+struct RayShade<'a> {
+    gradients: &'a Gradients,
+    floor2: f32,
+    lighting: pbvr_kernels::shade::Lighting,
+    light: [f32; 3],
+}
+
+/// Most sub-steps a shaded segment is split into, and the change of the normal's direction
+/// (radians) per sub-step below which no more are taken.
+const SHADE_SUBSTEPS: usize = 32;
+const SHADE_ANGLE: f64 = 0.05;
+
+impl RayShade<'_> {
+    /// The lighting factors (ambient + diffuse·(n·l)⁺, specular·(n·h)⁺^p) at gradient `g` seen
+    /// along unit ray direction `d`: (1, 0), unshaded, below the gradient floor (the particles'
+    /// rule, `pbvr_kernels::shade`).
+    fn factors(&self, g: [f64; 3], d: DVec3) -> (f64, f64) {
+        let g32 = g.map(|c| c as f32);
+        let m2 = g32[0] * g32[0] + g32[1] * g32[1] + g32[2] * g32[2];
+        if !(m2 >= self.floor2 && m2 > 0.0 && m2 < f32::INFINITY) {
+            return (1.0, 0.0);
+        }
+        let m = (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt();
+        let n = g.map(|c| (-c / m) as f32);
+        let v = (-d).to_array().map(|c| c as f32);
+        let (a, b) = pbvr_kernels::shade::factors(n, self.light, v, &self.lighting);
+        (a as f64, b as f64)
+    }
+}
+
+/// Sub-steps for a segment whose gradient goes from `g0` to `g1`: one per [`SHADE_ANGLE`] of
+/// turn of the normal, at most [`SHADE_SUBSTEPS`].
+fn substeps(g0: [f64; 3], g1: [f64; 3]) -> usize {
+    let (a, b) = (DVec3::from(g0), DVec3::from(g1));
+    if a == b || a.length_squared() == 0.0 || b.length_squared() == 0.0 {
+        return 1;
+    }
+    let angle = a.angle_between(b);
+    (1 + (angle / SHADE_ANGLE) as usize).min(SHADE_SUBSTEPS)
+}
+
 struct Tracer<'a> {
     mesh: &'a Mesh,
+    /// Shading, when the scene's block is on.
+    shade: Option<RayShade<'a>>,
     values: &'a [f32],
     cell: bool,
     /// The colour field's values and whether they are cell data, when it is not `values`.
@@ -359,6 +421,62 @@ impl Tracer<'_> {
         (s, self.colors.map_or(s, |(c, cell)| at(c, cell)))
     }
 
+    /// The shading gradient at a point of tetrahedron `t` with the given vertex weights (zero
+    /// without shading; the cell's own for flat normals).
+    #[inline]
+    fn gradient<const N: usize>(&self, t: usize, verts: [u32; N], l: [f64; N]) -> [f64; 3] {
+        match self.shade.as_ref().map(|s| s.gradients) {
+            None => [0.0; 3],
+            Some(Gradients::Cell(g)) => g[t].map(|c| c as f64),
+            Some(Gradients::Point(g)) => {
+                std::array::from_fn(|k| (0..N).map(|i| l[i] * g[verts[i] as usize][k] as f64).sum())
+            }
+        }
+    }
+
+    /// Composites the segment of length `len` on which the opacity scalar goes from `s.0` to
+    /// `s_out.0`, the colour scalar from `s.1` to `s_out.1` and (shaded) the gradient from `g0`
+    /// to `g1`, all linearly: with shading in sub-steps, each lit by the normal at its middle
+    /// (its emission times the diffuse factor plus the white specular times its opacity).
+    /// Returns the pieces integrated.
+    #[allow(clippy::too_many_arguments)]
+    fn segment(
+        &self,
+        s: (f64, f64),
+        s_out: (f64, f64),
+        (g0, g1): ([f64; 3], [f64; 3]),
+        len: f64,
+        d: DVec3,
+        acc: &mut Accum,
+        splits: &mut Vec<f64>,
+    ) -> usize {
+        let integrate = |a: (f64, f64), b: (f64, f64), len: f64, acc: &mut Accum, splits: &mut Vec<f64>| match self
+            .colors
+        {
+            None => self.table.segment(a.0, b.0, len, acc),
+            Some(_) => self.table.segment2(a.1, b.1, a.0, b.0, len, acc, splits),
+        };
+        let Some(sh) = &self.shade else {
+            return integrate(s, s_out, len, acc, splits);
+        };
+        let m = substeps(g0, g1);
+        let lerp = |a: f64, b: f64, f: f64| a + (b - a) * f;
+        let at = |f: f64| (lerp(s.0, s_out.0, f), lerp(s.1, s_out.1, f));
+        let mut pieces = 0;
+        for j in 0..m {
+            let (f0, f1) = (j as f64 / m as f64, (j + 1) as f64 / m as f64);
+            let mut sub = Accum::default();
+            pieces += integrate(at(f0), at(f1), len / m as f64, &mut sub, splits);
+            let fm = 0.5 * (f0 + f1);
+            let (diffuse, specular) = sh.factors(std::array::from_fn(|k| lerp(g0[k], g1[k], fm)), d);
+            for k in 0..3 {
+                acc.color[k] += acc.transmittance * (diffuse * sub.color[k] + specular * (1.0 - sub.transmittance));
+            }
+            acc.transmittance *= sub.transmittance;
+        }
+        pieces
+    }
+
     fn trace(&self, o: DVec3, d: DVec3, sc: &mut Scratch, st: &mut RaycastStats) -> Accum {
         let mut acc = Accum::default();
         let (mut steps, mut hit) = (0usize, false);
@@ -388,7 +506,7 @@ impl Tracer<'_> {
                 };
                 let s0 = at(self.values, self.cell);
                 let s0 = (s0, self.colors.map_or(s0, |(cv, cell)| at(cv, cell)));
-                let start = (t, NO_FACE, 0.0, s0);
+                let start = (t, NO_FACE, 0.0, s0, self.gradient(t, v, c.lambda));
                 match self.walk(o, d, start, &mut steps, &mut acc, &mut sc.fell, &mut sc.splits, st) {
                     Some(t_exit) => t_done = t_exit,
                     None => {
@@ -398,13 +516,13 @@ impl Tracer<'_> {
                 }
             }
         }
-        while let Some((t_hit, face, s_hit)) = self.next_entry(o, d, t_done, sc) {
+        while let Some((t_hit, face, s_hit, g_hit)) = self.next_entry(o, d, t_done, sc) {
             sc.entered.push(face);
             if !hit {
                 hit = true;
                 st.rays_hit += 1;
             }
-            let start = ((face >> 2) as usize, (face & 3) as usize, t_hit, s_hit);
+            let start = ((face >> 2) as usize, (face & 3) as usize, t_hit, s_hit, g_hit);
             match self.walk(o, d, start, &mut steps, &mut acc, &mut sc.fell, &mut sc.splits, st) {
                 Some(t_exit) => t_done = t_exit,
                 None => break,
@@ -420,7 +538,14 @@ impl Tracer<'_> {
     /// coincident with the one just left (a seam with duplicated points) is
     /// entered at the exit t, which rounding may put a few ulps before it.
     #[inline(never)]
-    fn next_entry(&self, o: DVec3, d: DVec3, t_min: f64, sc: &mut Scratch) -> Option<(f64, u32, (f64, f64))> {
+    #[allow(clippy::type_complexity)]
+    fn next_entry(
+        &self,
+        o: DVec3,
+        d: DVec3,
+        t_min: f64,
+        sc: &mut Scratch,
+    ) -> Option<(f64, u32, (f64, f64), [f64; 3])> {
         let entered = &sc.entered;
         let t_lo = t_min - REENTRY_SLACK * t_min.abs();
         // Entries behind the origin count only for rays walked from behind the eye.
@@ -445,11 +570,13 @@ impl Tracer<'_> {
         let [a, b, c] = vs.map(|i| self.rel(i, o));
         let (wab, wbc, wca) = (side(d, a, b), side(d, b, c), side(d, c, a));
         let s = wab + wbc + wca;
-        Some((t.max(t_min), f, self.scalar(tet, vs, [wbc / s, wca / s, wab / s])))
+        let l = [wbc / s, wca / s, wab / s];
+        Some((t.max(t_min), f, self.scalar(tet, vs, l), self.gradient(tet, vs, l)))
     }
 
     /// Walks from tetrahedron `tet`, entered through its face `k_in` ([`NO_FACE`]: the walk starts
-    /// inside it, at the eye) at distance `t_in` where the scalar is `s_in`, to the boundary face
+    /// inside it, at the eye) at distance `t_in` where the scalars are `s_in` (and the shading
+    /// gradient `g_in`), to the boundary face
     /// where the ray leaves, compositing the parts beyond t = 0; returns the exit distance, or
     /// `None` when the ray is done (early termination or the step cap).
     ///
@@ -466,7 +593,7 @@ impl Tracer<'_> {
         &self,
         o: DVec3,
         d: DVec3,
-        (mut tet, mut k_in, mut t_in, mut s_in): (usize, usize, f64, (f64, f64)),
+        (mut tet, mut k_in, mut t_in, mut s_in, mut g_in): (usize, usize, f64, (f64, f64), [f64; 3]),
         steps: &mut usize,
         acc: &mut Accum,
         fell: &mut Vec<u32>,
@@ -530,6 +657,7 @@ impl Tracer<'_> {
             let l = if s > 0.0 { [x / s, y / s, z / s] } else { [1.0 / 3.0; 3] };
             let t_out = (p[a] * l[0] + p[b] * l[1] + p[c] * l[2]).dot(d).max(t_in);
             let s_out = self.scalar(tet, [v[a], v[b], v[c]], l);
+            let g_out = self.gradient(tet, [v[a], v[b], v[c]], l);
             if t_out <= 0.0 {
                 st.steps_behind += 1;
             } else if self.transparent.is_empty() || !self.transparent[tet] {
@@ -538,18 +666,18 @@ impl Tracer<'_> {
                     Some((_, true)) => s_out.1,
                     _ => s_in.1,
                 };
+                let mut g0 = g_in;
                 if t_in < 0.0 {
-                    // The image plane cuts this segment: composite from t = 0 (the scalars are
-                    // linear along it).
+                    // The image plane cuts this segment: composite from t = 0 (the scalars and
+                    // the gradient are linear along it).
                     let f = -t_in / (t_out - t_in);
                     s0 += (s_out.0 - s0) * f;
                     c0 += (s_out.1 - c0) * f;
+                    g0 = std::array::from_fn(|k| g0[k] + (g_out[k] - g0[k]) * f);
                     t_in = 0.0;
                 }
-                st.pieces += match self.colors {
-                    None => self.table.segment(s0, s_out.0, t_out - t_in, acc),
-                    Some(_) => self.table.segment2(c0, s_out.1, s0, s_out.0, t_out - t_in, acc, splits),
-                } as u64;
+                let len = t_out - t_in;
+                st.pieces += self.segment((s0, c0), s_out, (g0, g_out), len, d, acc, splits) as u64;
                 if acc.transmittance < EARLY_TERMINATION {
                     st.early_terminated += 1;
                     return None;
@@ -563,6 +691,7 @@ impl Tracer<'_> {
             k_in = (nb & 3) as usize;
             t_in = t_out;
             s_in = s_out;
+            g_in = g_out;
         }
     }
 }
