@@ -450,12 +450,11 @@ impl Tracer<'_> {
         acc: &mut Accum,
         splits: &mut Vec<f64>,
     ) -> usize {
-        let integrate = |a: (f64, f64), b: (f64, f64), len: f64, acc: &mut Accum, splits: &mut Vec<f64>| match self
-            .colors
-        {
-            None => self.table.segment(a.0, b.0, len, acc),
-            Some(_) => self.table.segment2(a.1, b.1, a.0, b.0, len, acc, splits),
-        };
+        let integrate =
+            |a: (f64, f64), b: (f64, f64), len: f64, acc: &mut Accum, splits: &mut Vec<f64>| match self.colors {
+                None => self.table.segment(a.0, b.0, len, acc),
+                Some(_) => self.table.segment2(a.1, b.1, a.0, b.0, len, acc, splits),
+            };
         let Some(sh) = &self.shade else {
             return integrate(s, s_out, len, acc, splits);
         };
@@ -539,13 +538,7 @@ impl Tracer<'_> {
     /// entered at the exit t, which rounding may put a few ulps before it.
     #[inline(never)]
     #[allow(clippy::type_complexity)]
-    fn next_entry(
-        &self,
-        o: DVec3,
-        d: DVec3,
-        t_min: f64,
-        sc: &mut Scratch,
-    ) -> Option<(f64, u32, (f64, f64), [f64; 3])> {
+    fn next_entry(&self, o: DVec3, d: DVec3, t_min: f64, sc: &mut Scratch) -> Option<(f64, u32, (f64, f64), [f64; 3])> {
         let entered = &sc.entered;
         let t_lo = t_min - REENTRY_SLACK * t_min.abs();
         // Entries behind the origin count only for rays walked from behind the eye.
