@@ -176,8 +176,8 @@ mod tests {
                 }
             }
         }
-        // Range 1 + 4 + 3 + 0.5 wide over a diagonal of √6.
-        let want = 0.01 * 6.5 / 6f64.sqrt();
+        // s runs from 1 − 3 = −2 to 1 + 4 + 0.5 = 5.5 over a diagonal of √6.
+        let want = 0.01 * 7.5 / 6f64.sqrt();
         assert!((gradient_floor2(&m, scalars) as f64 - want * want).abs() < 1e-9);
         assert_eq!(tet_gradient([[0.0; 3]; 4], [1.0, 2.0, 3.0, 4.0]), [0.0; 3]);
     }
