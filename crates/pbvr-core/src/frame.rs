@@ -447,7 +447,8 @@ impl<B: Backend> Frame<B> {
         if s.shading.enabled {
             let key = (scalars.identity(), mesh_id, s.shading.normals);
             if !self.gradients.as_ref().is_some_and(|g| g.0 == key) {
-                self.gradients = None;
+                // Made before the old ones are dropped: caches keyed by the gradients' address
+                // (kept particles, the GPU's resident copy) never see a reused one.
                 let g = Gradients::of(mesh, scalars, s.shading.normals);
                 self.gradients = Some((key, g, gradient_floor2(mesh, scalars)));
             }

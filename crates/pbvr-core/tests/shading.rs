@@ -164,11 +164,14 @@ fn the_light_is_a_recolour_and_kept_particles_carry_normals() {
     let mut again = Picture::filled(1, 1, [0.0; 3]);
     f.recolor_into(&mesh, &moved, &mut again).unwrap();
     let fresh = render(&mesh, &moved, &RenderOptions::default()).unwrap().0;
-    assert_eq!(again.pixels, fresh.pixels, "a recolour with a moved light is the fresh picture");
+    assert!(again.pixels == fresh.pixels, "a recolour with a moved light is the fresh picture");
     let mut flat = base.clone();
     flat.shading.normals = NormalsKind::Flat;
     assert!(f.recolor_into(&mesh, &flat, &mut again).is_err(), "other normals need new particles");
 
+    // On a field whose smooth and flat normals differ (records of one must not serve the other).
+    let (mesh, mut base) = common::gaussians_scene(PbvrSettings { particles: Some(300_000), ..Default::default() });
+    base.shading = Shading::on();
     let mut kept = Frame::new(CpuBackend::default());
     kept.reuse_paper_plan = true;
     let mut generated = Frame::new(CpuBackend::default().with_kept_particles(false));
@@ -181,7 +184,7 @@ fn the_light_is_a_recolour_and_kept_particles_carry_normals() {
         s.camera = pbvr_core::bench::rotate(&base.camera, 30.0 * k as f64).unwrap();
         let (a, _) = kept.render(&mesh, &s).unwrap();
         let (b, _) = generated.render(&mesh, &s).unwrap();
-        assert_eq!(a.pixels, b.pixels, "frame {k} ({normals:?}): kept particles differ from generated ones");
+        assert!(a.pixels == b.pixels, "frame {k} ({normals:?}): kept particles differ from generated ones");
     }
     assert!(kept.backend().kept_bytes() > 0, "the kept path was not taken");
 }

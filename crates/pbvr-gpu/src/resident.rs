@@ -9,7 +9,7 @@
 use crate::device_caps::Gpu;
 use crate::error::{bytes, GpuError, Result};
 use crate::pool::Pool;
-use pbvr_core::backend::{Prepared, Scalars, ViewFree};
+use pbvr_core::backend::{Gradients, Prepared, Scalars, ViewFree};
 use pbvr_kernels::lut::TABLE_SIZE;
 use wgpu::BufferUsages as U;
 
@@ -28,6 +28,8 @@ struct ScalarsKey {
     scalars: (usize, usize, bool),
     /// The colour field's, when it is another field.
     color: Option<(usize, usize, bool)>,
+    /// Shading's gradients (`Gradients::identity`), when the frame is shaded.
+    gradients: Option<(usize, usize, bool)>,
 }
 
 /// The device's copy of what a frame draws from, and the keys it was made from.
@@ -47,9 +49,14 @@ pub struct Resident {
     pub n_base: u32,
     /// Whether the scalars are per cell.
     pub cell_scalars: bool,
-    /// Values per point or cell in the scalars buffer: 1, or 2 (opacity, colour) with a
-    /// separate colour field.
+    /// Values per point or cell in the scalars buffer: the opacity value, then the colour
+    /// value with a separate colour field, then with shading the gradient (3 per point; 12 per
+    /// cell: at its 4 vertices).
     pub scal_stride: u32,
+    /// Whether a colour value follows each opacity value.
+    pub colored: bool,
+    /// Where the gradient starts among a point's or cell's values (0: unshaded).
+    pub grad_off: u32,
 }
 
 /// The largest storage binding a whole-mesh array may take, or the error naming it.
@@ -114,16 +121,45 @@ impl Resident {
         let colors = r.color_scalars.map(|c| match c {
             Scalars::Point(v) | Scalars::Cell(v) => v,
         });
-        let skey = ScalarsKey { scalars: r.scalars.identity(), color: r.color_scalars.map(|c| c.identity()) };
+        let gradients = r.shading.map(|s| s.gradients);
+        let skey = ScalarsKey {
+            scalars: r.scalars.identity(),
+            color: r.color_scalars.map(|c| c.identity()),
+            gradients: gradients.map(|g| g.identity()),
+        };
         if self.scalars != Some(skey) {
-            // A separate colour field: each opacity value followed by its colour value.
+            // Each opacity value followed by its colour value (a separate colour field) and its
+            // gradient (shading: a point's, or a cell's at its 4 vertices).
+            let grad_len = match (gradients, cell) {
+                (None, _) => 0,
+                (Some(_), false) => 3,
+                (Some(_), true) => 12,
+            };
+            let stride = 1 + colors.is_some() as usize + grad_len;
             let interleaved: Vec<f32>;
-            let data: &[f32] = match colors {
-                None => values,
-                Some(c) => {
-                    interleaved = values.iter().zip(c).flat_map(|(&o, &c)| [o, c]).collect();
-                    &interleaved
+            let data: &[f32] = if stride == 1 {
+                values
+            } else {
+                let mut v = Vec::with_capacity(values.len() * stride);
+                for (i, &o) in values.iter().enumerate() {
+                    v.push(o);
+                    if let Some(c) = colors {
+                        v.push(c[i]);
+                    }
+                    match (gradients, cell) {
+                        (Some(Gradients::Point(g)), false) => v.extend_from_slice(&g[i]),
+                        (Some(g), true) => v.extend(g.at(mesh, i).iter().flatten()),
+                        (Some(_), false) => {
+                            return Err(GpuError::Unsupported {
+                                what: "flat normals of a point field".into(),
+                                advice: "use smooth normals on the GPU, or --backend cpu",
+                            })
+                        }
+                        (None, _) => {}
+                    }
                 }
+                interleaved = v;
+                &interleaved
             };
             let bytes = data.len() as u64 * 4;
             if !cell {
@@ -132,7 +168,9 @@ impl Resident {
             q.write_buffer(pool.get(d, "scalars", bytes, s), 0, bytemuck::cast_slice(data));
             written += bytes;
             self.cell_scalars = cell;
-            self.scal_stride = if colors.is_some() { 2 } else { 1 };
+            self.scal_stride = stride as u32;
+            self.colored = colors.is_some();
+            self.grad_off = if grad_len > 0 { 1 + colors.is_some() as u32 } else { 0 };
             self.scalars = Some(skey);
         }
         let cache = r.cache;

@@ -340,3 +340,64 @@ fn colour_only_edit_resolves_again_like_the_cpu() {
     assert!(frac >= 0.995, "recoloured: {:.3} % within 2/255 (worst {worst})", 100.0 * frac);
     assert!(agreement(&pg, &a, 2).0 < 0.9, "the edit changed the picture");
 }
+
+/// Shading (the scene's `shading` block) draws the CPU's picture on both tiers: rfa in paper
+/// and physical mode (physical splits deep cells into pieces, which carry the gradients), an
+/// oblique light one-sided and the default headlight two-sided; cell data (gradients at each
+/// cell's vertices) with smooth and flat normals on the block; moving the light is a
+/// recolour on the device as on the CPU; and what the GPU cannot shade is refused with advice.
+#[test]
+fn shaded_scenes_agree() {
+    use pbvr_core::scene::shading::{Light, NormalsKind, Shading};
+    let (rfa, scene) = shared_scene("rfa.json", 240, 160);
+    let mesh = &rfa;
+    let lights = [
+        Shading { specular: 0.4, light: Light::Direction([0.4, 0.5, -0.75]), two_sided: false, ..Shading::on() },
+        Shading::on(),
+    ];
+    for tier in [None, Some(Tier::Key32)] {
+        let mut gpu = backend(tier);
+        for (mode, sh) in [Mode::Paper, Mode::Physical].into_iter().zip(lights) {
+            let mut t = scene.clone();
+            t.shading = sh;
+            t.pbvr.mode = Some(mode);
+            t.pbvr.particles = Some(1_000_000);
+            t.pbvr.subpixel_level = 2;
+            compare(&mut gpu, mesh, &t, &format!("rfa shaded, {mode:?}, tier {tier:?}"));
+        }
+    }
+    let (mut mesh, mut block) = block_scene(Projection::Perspective { view_angle: 40.0 }, Mode::Physical);
+    let ml = mesh.cell_to_point(&mesh.field("marschner_lobb").unwrap());
+    let per_cell: Vec<f64> =
+        mesh.tets.iter().map(|t| t.iter().map(|&v| ml.values[v as usize] as f64).sum::<f64>() / 4.0).collect();
+    mesh.fields.push(pbvr_core::Field::from_f64("ml_cells", pbvr_core::Location::Cell, 1, &per_cell));
+    block.field = "ml_cells".into();
+    for tier in [None, Some(Tier::Key32)] {
+        let mut gpu = backend(tier);
+        for normals in [NormalsKind::Smooth, NormalsKind::Flat] {
+            block.shading = Shading { normals, ..Shading::on() };
+            compare(&mut gpu, &mesh, &block, &format!("block cell data shaded {normals:?}, tier {tier:?}"));
+        }
+    }
+    // The light moved: a recolour of the last particles, on both backends.
+    let mut gpu = backend(None);
+    let mut cpu = Frame::new(CpuBackend::default().with_occlusion(false).with_strata(false));
+    let mut t = scene.clone();
+    t.shading = Shading::on();
+    t.pbvr.mode = Some(Mode::Paper);
+    t.pbvr.particles = Some(1_000_000);
+    t.pbvr.subpixel_level = 2;
+    let (a, _) = gpu.render(&rfa, &t).unwrap();
+    cpu.render(&rfa, &t).unwrap();
+    t.shading.light = Light::Direction([-0.6, 0.2, -0.77]);
+    let (mut pg, mut pc) = (Picture::filled(1, 1, [0.0; 3]), Picture::filled(1, 1, [0.0; 3]));
+    gpu.recolor_into(&rfa, &t, &mut pg).unwrap();
+    cpu.recolor_into(&rfa, &t, &mut pc).unwrap();
+    let (frac, worst) = agreement(&pg, &pc, 2);
+    assert!(frac >= 0.995, "relit: {:.3} % within 2/255 (worst {worst})", 100.0 * frac);
+    assert!(agreement(&pg, &a, 2).0 < 0.9, "moving the light changed the picture");
+    // Flat normals of a point field: refused with advice.
+    t.shading.normals = NormalsKind::Flat;
+    let Err(e) = render_scene(&mut gpu, &rfa, &t) else { panic!("flat normals of a point field were drawn") };
+    assert!(e.to_string().contains("--backend cpu"), "{e}");
+}

@@ -77,7 +77,7 @@ pub struct CpuBackend {
 /// What a record of kept particles was made from: the plan's id, the seed, the ensemble, and
 /// what the particles carry — the colour field (its identity, when it is not the plan's
 /// scalar) and with shading the words' inputs (`FrameShading::identity`).
-type KeptId = (u64, u32, u32, (Option<(usize, usize, bool)>, Option<(usize, [u32; 3])>));
+type KeptId = (u64, u32, u32, (Option<(usize, usize, bool)>, Option<((usize, usize, bool), [u32; 3])>));
 
 /// What one draw does: place kept particles, or generate the plan's candidates (with the
 /// occlusion tiles when culling).

@@ -14,6 +14,8 @@
 
 mod cpu;
 
+pub use crate::prepare::gradient::Gradients;
+pub use crate::prepare::lighting::{Eye, FrameShading};
 pub use crate::prepare::{Control, Prepared, Progress};
 pub use crate::prepare::{Lut, Perspective, Plan, PlanCache, PrepareStats, Scalars, View, ViewFree, LUT_SIZE};
 pub use crate::sample::SampleStats;

@@ -61,6 +61,16 @@ impl Gradients {
         }
     }
 
+    /// The values' identity for caches keyed by what they were made from (their address and
+    /// count, and whether they are per cell). The frame makes a replacement before it drops
+    /// the gradients it replaces, so the two never share an address.
+    pub fn identity(&self) -> (usize, usize, bool) {
+        match self {
+            Gradients::Point(g) => (g.as_ptr() as usize, g.len(), false),
+            Gradients::Cell(g) => (g.as_ptr() as usize, g.len(), true),
+        }
+    }
+
     /// Bytes held.
     pub fn bytes(&self) -> usize {
         match self {

@@ -102,12 +102,9 @@ impl<'a> FrameShading<'a> {
 
     /// What the particles carry depends on (gradients, colour table, floor), for records kept
     /// across frames: two frames with the same identity give their particles the same words.
-    pub fn identity(&self) -> (usize, [u32; 3]) {
+    pub fn identity(&self) -> ((usize, usize, bool), [u32; 3]) {
         let t = self.normals.table;
-        (
-            self.gradients as *const Gradients as usize,
-            [t.lo.to_bits(), t.scale.to_bits(), self.normals.g_min2.to_bits()],
-        )
+        (self.gradients.identity(), [t.lo.to_bits(), t.scale.to_bits(), self.normals.g_min2.to_bits()])
     }
 }
 

@@ -35,6 +35,9 @@ pub(super) struct LayoutKey {
     pub(super) level: u32,
     pub(super) layers: u32,
     pub(super) cap: u32,
+    /// Bytes of keys per subpixel: the tier's key times the layers (key32 shaded: three
+    /// words, the key and the normal's two coordinates).
+    pub(super) key_bytes: u64,
 }
 
 /// How a frame is cut to fit the device.
@@ -53,16 +56,16 @@ pub(super) struct Layout {
 
 impl Layout {
     pub(super) fn slots(&self) -> usize {
-        1 + 2 * self.groups.len() + self.bands as usize
+        FRAME_SLOTS as usize + 2 * self.groups.len() + self.bands as usize
     }
     pub(super) fn group_slot(&self, g: usize) -> u64 {
-        (1 + g) as u64 * SLOT
+        (FRAME_SLOTS + g as u64) * SLOT
     }
     pub(super) fn scan_slot(&self, g: usize) -> u64 {
-        (1 + self.groups.len() + g) as u64 * SLOT
+        (FRAME_SLOTS + (self.groups.len() + g) as u64) * SLOT
     }
     pub(super) fn band_slot(&self, b: u32) -> u64 {
-        (1 + 2 * self.groups.len() + b as usize) as u64 * SLOT
+        (FRAME_SLOTS + (2 * self.groups.len()) as u64 + b as u64) * SLOT
     }
     pub(super) fn band(&self, b: u32, height: u32, level: u32) -> BandParams {
         let y0 = b * self.band_rows;
@@ -98,7 +101,8 @@ impl GpuBackend {
         let limit = self.gpu.binding_limit();
         let v = &r.view;
         let res = &self.resident;
-        let key_bytes = self.gpu.caps.tier.key_bytes() * r.layers.max(1) as u64;
+        let shaded32 = r.shading.is_some() && self.gpu.caps.tier == Tier::Key32;
+        let key_bytes = self.gpu.caps.tier.key_bytes() * r.layers.max(1) as u64 * if shaded32 { 3 } else { 1 };
         let row_bytes = v.width as u64 * key_bytes * v.level as u64;
         if row_bytes > limit {
             return Err(GpuError::TooLarge {
@@ -176,6 +180,7 @@ impl GpuBackend {
             level: v.level,
             layers: r.layers.max(1),
             cap,
+            key_bytes,
         };
         let keys = band_rows as u64 * v.width as u64 * key_bytes;
         Ok(Layout { key, groups, band_rows, bands, totals, keys })
@@ -306,10 +311,7 @@ impl GpuBackend {
         };
         for band in 0..lay.bands {
             let bpar = lay.band(band, lay.key.height, lay.key.level);
-            let kb = (bpar.y1 - bpar.y0) as u64
-                * lay.key.width as u64
-                * self.gpu.caps.tier.key_bytes()
-                * lay.key.layers as u64;
+            let kb = (bpar.y1 - bpar.y0) as u64 * lay.key.width as u64 * lay.key.key_bytes;
             let keys = slice(buf("keys"), 0, kb);
             b.splat.push(
                 lay.groups

@@ -66,8 +66,8 @@ const FIRST_PIECES: u32 = 1 << 14;
 /// Bytes of an entry (two vec4<u32>) and of a piece's geometry (five vec4).
 const ENTRY_BYTES: u64 = 32;
 /// Bytes per piece in the plan buffer: 4 homogeneous vertices, the vertex scalars and the
-/// vertex colour values (`PIECE_VEC4S` in frame.wgsl).
-const GEOM_BYTES: u64 = 96;
+/// vertex colour values and its vertex gradients' three components (`PIECE_VEC4S` in frame.wgsl).
+const GEOM_BYTES: u64 = 144;
 
 /// Statistics read-backs of resident frames in flight at most (more waits for the oldest).
 const IN_FLIGHT: usize = 4;
@@ -315,6 +315,7 @@ impl GpuBackend {
         };
         let p = v.perspective;
         let bg = r.background;
+        let sh = r.shading.as_ref();
         FrameParams {
             m: m.as_mat4().to_cols_array(),
             width: v.width,
@@ -341,7 +342,17 @@ impl GpuBackend {
             depth_enhancement: r.depth_enhancement as u32,
             cell_scalars: self.resident.cell_scalars as u32,
             scal_stride: self.resident.scal_stride,
-            pad: [0; 3],
+            grad_off: self.resident.grad_off,
+            colored: self.resident.colored as u32,
+            g_min2: sh.map_or(0.0, |s| s.normals.g_min2),
+            shade_k: sh.map_or([0.0; 4], |s| {
+                let k = s.lighting;
+                [k.ambient, k.diffuse, k.specular, k.specular_power]
+            }),
+            light: sh.map_or([0.0; 4], |s| [s.light[0], s.light[1], s.light[2], s.lighting.two_sided as u32 as f32]),
+            eye_d0: sh.map_or([0.0; 4], |s| [s.eye.d0[0], s.eye.d0[1], s.eye.d0[2], 0.0]),
+            eye_dx: sh.map_or([0.0; 4], |s| [s.eye.dx[0], s.eye.dx[1], s.eye.dx[2], 0.0]),
+            eye_dy: sh.map_or([0.0; 4], |s| [s.eye.dy[0], s.eye.dy[1], s.eye.dy[2], 0.0]),
             key32: (self.gpu.caps.tier == Tier::Key32) as u32,
             pix_width: r.width,
             norm: subpixel_weight(draw.weight, v.level),
@@ -353,7 +364,7 @@ impl GpuBackend {
 
     /// Writes the frame's uniform, and the static slots when they changed; returns the bytes.
     fn write_params(&mut self, lay: &Layout, fp: &FrameParams) -> u64 {
-        let mut statics = vec![0u8; (lay.slots() - 1) * SLOT as usize];
+        let mut statics = vec![0u8; (lay.slots() - FRAME_SLOTS as usize) * SLOT as usize];
         let max_dim = self.gpu.caps.max_workgroups_per_dim;
         for (gi, g) in lay.groups.iter().enumerate() {
             let gp = GroupParams {
@@ -365,15 +376,15 @@ impl GpuBackend {
                 start: g.start,
                 pad: [0; 2],
             };
-            let at = (lay.group_slot(gi) - SLOT) as usize;
+            let at = (lay.group_slot(gi) - FRAME_SLOTS * SLOT) as usize;
             statics[at..at + 32].copy_from_slice(bytemuck::bytes_of(&gp));
             let sp = ScanParams::new(g.len + lay.key.cap, PER_GROUP, max_dim, gi as u32);
-            let at = (lay.scan_slot(gi) - SLOT) as usize;
+            let at = (lay.scan_slot(gi) - FRAME_SLOTS * SLOT) as usize;
             statics[at..at + std::mem::size_of::<ScanParams>()].copy_from_slice(bytemuck::bytes_of(&sp));
         }
         for b in 0..lay.bands {
             let bp = lay.band(b, lay.key.height, lay.key.level);
-            let at = (lay.band_slot(b) - SLOT) as usize;
+            let at = (lay.band_slot(b) - FRAME_SLOTS * SLOT) as usize;
             statics[at..at + 16].copy_from_slice(bytemuck::bytes_of(&bp));
         }
         let params = pool_ref(&self.pool, "params");
@@ -381,7 +392,7 @@ impl GpuBackend {
         let mut written = std::mem::size_of::<FrameParams>() as u64;
         q.write_buffer(params, 0, bytemuck::bytes_of(fp));
         if statics != self.statics {
-            q.write_buffer(params, SLOT, &statics);
+            q.write_buffer(params, FRAME_SLOTS * SLOT, &statics);
             written += statics.len() as u64;
             self.statics = statics;
         }
@@ -488,11 +499,21 @@ impl GpuBackend {
                 advice: "use --backend cpu for that pair (or average the cell field to the points)",
             });
         }
-        if r.shading.is_some() {
-            return Err(GpuError::Unsupported {
-                what: "shading (the scene's shading block)".into(),
-                advice: "use --backend cpu to shade",
-            });
+        if let Some(sh) = &r.shading {
+            if matches!(r.scalars, pbvr_core::backend::Scalars::Point(_))
+                && matches!(sh.gradients, pbvr_core::backend::Gradients::Cell(_))
+            {
+                return Err(GpuError::Unsupported {
+                    what: "flat normals of a point field".into(),
+                    advice: "use smooth normals on the GPU (shading.normals), or --backend cpu",
+                });
+            }
+            if r.layers > 1 && self.gpu.caps.tier == Tier::Key32 {
+                return Err(GpuError::Unsupported {
+                    what: format!("shading with 3D superimposing ({} layers) on the key32 tier", r.layers),
+                    advice: "use --backend cpu to shade layers on this device (its keys have no room for normals)",
+                });
+            }
         }
         Ok(())
     }

@@ -37,16 +37,47 @@ struct FrameParams {
     scale: f32,
     n_points: u32,
     n_cells: u32,
-    // 1, or 2 when each opacity value of the scalars buffer is followed by its colour value.
+    // Values per point or cell of the scalars buffer: the opacity value, its colour value (a
+    // separate colour field), then with shading the gradient (3 per point; 12 per cell: at
+    // its 4 vertices).
     scal_stride: u32,
-    pad0: u32,
-    pad1: u32,
-    pad2: u32,
+    // Shading: where the gradient starts in a point's or cell's values (0: unshaded), and
+    // the gradient floor |g|^2 below which a particle is drawn unshaded.
+    grad_off: u32,
+    g_min2: f32,
+    // 1 when each opacity value is followed by its colour value (a separate colour field).
+    colored: u32,
+    // Shading (resolve): ambient, diffuse, specular, specular power.
+    shade_k: vec4<f32>,
+    // Towards the light (world, unit); w 1 for two-sided lighting.
+    light: vec4<f32>,
+    // Towards the eye from subpixel (X, Y): -(eye_d0 + (X + 1/2) eye_dx + (Y + 1/2) eye_dy),
+    // normalised (lighting.rs: Eye).
+    eye_d0: vec4<f32>,
+    eye_dx: vec4<f32>,
+    eye_dy: vec4<f32>,
 }
 
-// vec4s per piece in the plan buffer: its 4 homogeneous vertices, its vertex scalars and its
-// vertex colour values (frame/mod.rs: GEOM_BYTES).
-const PIECE_VEC4S: u32 = 6u;
+// vec4s per piece in the plan buffer: its 4 homogeneous vertices, its vertex scalars, its
+// vertex colour values and its vertex gradients (x, y, z components; frame/mod.rs: GEOM_BYTES).
+const PIECE_VEC4S: u32 = 9u;
+
+// lighting.rs: Eye::towards, for subpixel (x, y) of the frame.
+fn eye_towards(x: u32, y: u32) -> vec3<f32> {
+    let d = fp.eye_d0.xyz + (f32(x) + 0.5) * fp.eye_dx.xyz + (f32(y) + 0.5) * fp.eye_dy.xyz;
+    return -d / sqrt(dot(d, d));
+}
+
+// resolve.rs: Palette::color with shading — colour `c` lit by normal code `code` on subpixel
+// (x, y).
+fn lit(c: vec3<f32>, code: u32, x: u32, y: u32) -> vec3<f32> {
+    let n = decode_normal(code);
+    if (n.w == 0.0) {
+        return c;
+    }
+    let f = shade_factors(n.xyz, fp.light.xyz, eye_towards(x, y), fp.shade_k, fp.light.w == 1.0);
+    return c * f.x + vec3<f32>(f.y);
+}
 
 // A dispatch group of base cells: its whole entries (one per base cell), then room for `cap`
 // pieces; `slot` indexes its counters. Its per-cell arrays (tetrahedra, cell info, cell

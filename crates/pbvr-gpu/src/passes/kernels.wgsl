@@ -148,3 +148,84 @@ fn zeta_blend(c: vec3<f32>, z: f32, z_min: f32, z_max: f32, background: vec3<f32
     }
     return c;
 }
+
+// shade.rs: the normal code and the lighting.
+const NORMAL_BITS: u32 = 20u;
+const OCT_STEPS: u32 = 1022u;
+const OCT_HALF: f32 = 511.0;
+const UNSHADED: u32 = 0xfffffu;
+
+fn oct_sign(x: f32) -> f32 {
+    return select(-1.0, 1.0, x >= 0.0);
+}
+
+fn oct_quantise(t: f32) -> u32 {
+    let q = t * OCT_HALF + OCT_HALF + 0.5;
+    return min(u32(max(q, 0.0)), OCT_STEPS);
+}
+
+// shade.rs: encode_normal (UNSHADED below the floor, for zero or non-finite gradients).
+fn encode_normal(g: vec3<f32>, g_min2: f32) -> u32 {
+    let m2 = g.x * g.x + g.y * g.y + g.z * g.z;
+    if (!(m2 >= g_min2) || !(m2 > 0.0) || !(m2 <= bitcast<f32>(0x7f7fffffu))) {
+        return UNSHADED;
+    }
+    let n = -g;
+    let l1 = abs(n.x) + abs(n.y) + abs(n.z);
+    var u = n.x / l1;
+    var v = n.y / l1;
+    if (n.z < 0.0) {
+        let au = abs(u);
+        let av = abs(v);
+        u = (1.0 - av) * oct_sign(u);
+        v = (1.0 - au) * oct_sign(v);
+    }
+    return oct_quantise(u) | (oct_quantise(v) << 10u);
+}
+
+// shade.rs: decode_normal; w = 0 for UNSHADED.
+fn decode_normal(code: u32) -> vec4<f32> {
+    let qu = code & 0x3ffu;
+    let qv = (code >> 10u) & 0x3ffu;
+    if (qu > OCT_STEPS || qv > OCT_STEPS) {
+        return vec4<f32>(0.0);
+    }
+    var u = (f32(qu) - OCT_HALF) / OCT_HALF;
+    var v = (f32(qv) - OCT_HALF) / OCT_HALF;
+    let z = 1.0 - abs(u) - abs(v);
+    if (z < 0.0) {
+        let au = abs(u);
+        let av = abs(v);
+        u = (1.0 - av) * oct_sign(u);
+        v = (1.0 - au) * oct_sign(v);
+    }
+    let r = 1.0 / sqrt(u * u + v * v + z * z);
+    return vec4<f32>(u * r, v * r, z * r, 1.0);
+}
+
+// shade.rs: factors — (ambient + diffuse (n.l)+, specular (n.h)+^p); k = (ambient, diffuse,
+// specular, power).
+fn shade_factors(n: vec3<f32>, l: vec3<f32>, v: vec3<f32>, k: vec4<f32>, two_sided: bool) -> vec2<f32> {
+    let h = l + v;
+    let hh = dot(h, h);
+    let nl0 = dot(n, l);
+    var nh = 0.0;
+    if (hh > 0.0) {
+        nh = dot(n, h) / sqrt(hh);
+    }
+    var nl = 0.0;
+    if (two_sided) {
+        nl = abs(nl0);
+        nh = abs(nh);
+    } else if (nl0 > 0.0) {
+        nl = nl0;
+        nh = max(nh, 0.0);
+    } else {
+        nh = 0.0;
+    }
+    var spec = 0.0;
+    if (k.z > 0.0 && nh > 0.0) {
+        spec = k.z * pow(nh, k.w);
+    }
+    return vec2<f32>(k.x + k.y * nl, spec);
+}

@@ -138,11 +138,26 @@ pub struct FrameParams {
     pub n_points: u32,
     /// Cells of the mesh.
     pub n_cells: u32,
-    /// Values per point (or cell) in the scalars buffer: 1, or 2 when a separate colour field
-    /// follows each opacity value (`color_field`).
+    /// Values per point (or cell) in the scalars buffer: the opacity value, the colour value
+    /// when a separate colour field follows it (`color_field`), then with shading the
+    /// gradient (3 per point; 12 per cell, at its 4 vertices).
     pub scal_stride: u32,
-    /// Padding to 16 bytes.
-    pub pad: [u32; 3],
+    /// Shading: where the gradient starts among a point's or cell's values (0: unshaded).
+    pub grad_off: u32,
+    /// Shading: the gradient floor |g|² below which a particle is drawn unshaded.
+    pub g_min2: f32,
+    /// 1 when each opacity value is followed by its colour value (a separate colour field).
+    pub colored: u32,
+    /// Shading: ambient, diffuse, specular, specular power.
+    pub shade_k: [f32; 4],
+    /// Shading: towards the light (world, unit); w 1 for two-sided lighting.
+    pub light: [f32; 4],
+    /// Shading: the eye's ray direction at subpixel (−½, −½) (`Eye::d0`).
+    pub eye_d0: [f32; 4],
+    /// Its change per subpixel to the right.
+    pub eye_dx: [f32; 4],
+    /// Its change per subpixel down.
+    pub eye_dy: [f32; 4],
 }
 
 /// A dispatch group's uniform (frame.wgsl `GroupParams`).
@@ -252,6 +267,11 @@ pub(crate) fn grid(groups: u32, max_dim: u32) -> (u32, u32) {
 
 /// A uniform buffer slot size (the binding offset alignment).
 pub(crate) const SLOT: u64 = 256;
+
+/// Slots the frame's uniform takes at the start of the parameter buffer (the others follow).
+pub(crate) const FRAME_SLOTS: u64 = 2;
+
+const _: () = assert!(std::mem::size_of::<FrameParams>() as u64 <= FRAME_SLOTS * SLOT);
 
 /// One entry point of a pass: its pipeline, bind groups made against it, dispatches.
 pub struct Kernel {

@@ -104,7 +104,9 @@ fn probe_main(@builtin(global_invocation_id) g: vec3<u32>) {
         case 9u: {
             let f = Frame(word(0u), word(1u), word(2u), word(3u), num(4u), word(5u), num(6u), num(7u), num(8u));
             let sv = vec4<f32>(num(10u), num(11u), num(12u), num(13u));
-            let r = candidate(f, word(9u), sv, false, sv, num(14u), vec4<u32>(0u, 1u, 2u, 3u), word(15u));
+            let nm = Normals(0u, 0.0, 0.0, 0.0);
+            let g = Grad(vec4<f32>(0.0), vec4<f32>(0.0), vec4<f32>(0.0));
+            let r = candidate(f, word(9u), sv, false, sv, nm, g, num(14u), vec4<u32>(0u, 1u, 2u, 3u), word(15u));
             outp[o] = r.kind;
             outp[o + 1u] = r.index;
             outp[o + 2u] = bitcast<u32>(r.depth);

@@ -37,17 +37,23 @@ fn color_eval(s: f32) -> vec3<f32> {
     return vec3<f32>(a.x + co.f * (b.x - a.x), a.y + co.f * (b.y - a.y), a.z + co.f * (b.z - a.z));
 }
 
-// Slot k of the band's subpixel (x, y) (band-relative row y).
+// Slot k of the band's subpixel (x, y) (band-relative row y). Shaded (fp.grad_off != 0), the
+// colour is the table's entry at the particle's index lit by its normal (frame.wgsl: lit).
 fn key_at(x: u32, y: u32, k: u32) -> Key {
     let i = (y * fp.width + x) * fp.layers + k;
+    let shaded = fp.grad_off != 0u;
     if (fp.key32 == 0u) {
         let lo = sub[2u * i];
         let hi = sub[2u * i + 1u];
         if (lo == 0u && hi == 0u) {
             return Key(true, 0.0, vec3<f32>(0.0));
         }
-        let s = bitcast<f32>(~lo);
-        return Key(false, bitcast<f32>(~hi), color_eval(s));
+        let z = bitcast<f32>(~hi);
+        if (shaded) {
+            let w = ~lo;
+            return Key(false, z, lit(color_at(w >> NORMAL_BITS), w & UNSHADED, x, y + bp.y0));
+        }
+        return Key(false, z, color_eval(bitcast<f32>(~lo)));
     }
     let v = sub[i];
     if (v == 0u) {
@@ -56,7 +62,15 @@ fn key_at(x: u32, y: u32, k: u32) -> Key {
     let key = ~v;
     let q = key >> SCALAR_BITS;
     let idx = key & ((1u << SCALAR_BITS) - 1u);
-    return Key(false, step_depth(dr.lo, dr.scale, q), color_at(idx));
+    var c = color_at(idx);
+    if (shaded) {
+        // splat_key32.wgsl: the normal's two coordinates after the band's keys.
+        let n = (bp.y1 - bp.y0) * fp.width;
+        let u = (~sub[n + 2u * i]) & 0x3ffu;
+        let w = (~sub[n + 2u * i + 1u]) & 0x3ffu;
+        c = lit(c, u | (w << 10u), x, y + bp.y0);
+    }
+    return Key(false, step_depth(dr.lo, dr.scale, q), c);
 }
 
 fn clear_slots(x: u32, y: u32) {
@@ -67,6 +81,12 @@ fn clear_slots(x: u32, y: u32) {
     let i = (y * fp.width + x) * fp.layers * w;
     for (var k = 0u; k < fp.layers * w; k++) {
         sub[i + k] = 0u;
+    }
+    if (fp.key32 == 1u && fp.grad_off != 0u) {
+        let n = (bp.y1 - bp.y0) * fp.width;
+        let j = y * fp.width + x;
+        sub[n + 2u * j] = 0u;
+        sub[n + 2u * j + 1u] = 0u;
     }
 }
 

@@ -124,41 +124,61 @@ fn splat_main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nw
         var t: vec4<u32>;
         var sv: vec4<f32>;
         var cv: vec4<f32>;
-        // Values per point or cell: 2 when each scalar is followed by its colour value.
+        var gr = Grad(vec4<f32>(0.0), vec4<f32>(0.0), vec4<f32>(0.0));
+        // Values per point or cell (frame.wgsl: scal_stride, colored, grad_off).
         let st = fp.scal_stride;
+        let go = fp.grad_off;
         if ((a.x & PIECE) != 0u) {
             let g = geom + PIECE_VEC4S * (a.x & ~PIECE);
             t = vec4<u32>(g, g + 1u, g + 2u, g + 3u) | vec4<u32>(PIECE);
             sv = bitcast<vec4<f32>>(plan[g + 4u]);
-            if (st == 2u) {
+            if (fp.colored == 1u) {
                 cv = bitcast<vec4<f32>>(plan[g + 5u]);
+            }
+            if (go != 0u) {
+                gr = Grad(bitcast<vec4<f32>>(plan[g + 6u]), bitcast<vec4<f32>>(plan[g + 7u]),
+                          bitcast<vec4<f32>>(plan[g + 8u]));
             }
         } else {
             t = tets[a.x - gp.c0];
-            // (The colour values are read only where there are any: st 2.)
+            // (The colour values and gradients are read only where there are any.)
             if (fp.cell_scalars == 1u) {
                 let c = st * (a.x - gp.c0);
                 sv = vec4<f32>(scal[c]);
-                if (st == 2u) {
+                if (fp.colored == 1u) {
                     cv = vec4<f32>(scal[c + 1u]);
+                }
+                if (go != 0u) {
+                    // A cell's gradient at its 4 vertices: x, y, z of vertex 0, then vertex 1, ...
+                    let q = vec4<u32>(c + go) + vec4<u32>(0u, 3u, 6u, 9u);
+                    gr = Grad(vec4<f32>(scal[q.x], scal[q.y], scal[q.z], scal[q.w]),
+                              vec4<f32>(scal[q.x + 1u], scal[q.y + 1u], scal[q.z + 1u], scal[q.w + 1u]),
+                              vec4<f32>(scal[q.x + 2u], scal[q.y + 2u], scal[q.z + 2u], scal[q.w + 2u]));
                 }
             } else {
                 let q = st * t;
                 sv = vec4<f32>(scal[q.x], scal[q.y], scal[q.z], scal[q.w]);
-                if (st == 2u) {
+                if (fp.colored == 1u) {
                     cv = vec4<f32>(scal[q.x + 1u], scal[q.y + 1u], scal[q.z + 1u], scal[q.w + 1u]);
+                }
+                if (go != 0u) {
+                    let r = q + vec4<u32>(go);
+                    gr = Grad(vec4<f32>(scal[r.x], scal[r.y], scal[r.z], scal[r.w]),
+                              vec4<f32>(scal[r.x + 1u], scal[r.y + 1u], scal[r.z + 1u], scal[r.w + 1u]),
+                              vec4<f32>(scal[r.x + 2u], scal[r.y + 2u], scal[r.z + 2u], scal[r.w + 2u]));
                 }
             }
         }
         let f = Frame(fp.seed, stream, fp.width, fp.height, fp.z_near, fp.density, fp.cx, fp.cy, fp.c);
-        let o = candidate(f, a.y, sv, st == 2u, cv, bitcast<f32>(a.z), t, j - start);
+        let nm = Normals(select(0u, 1u, go != 0u), fp.c_lo, fp.c_scale, fp.g_min2);
+        let o = candidate(f, a.y, sv, fp.colored == 1u, cv, nm, gr, bitcast<f32>(a.z), t, j - start);
         if (o.kind == 0u) {
             continue;
         }
         n_acc += 1u;
         if (o.kind == 2u && o.index >= band_lo && o.index < band_hi) {
             n_drawn += 1u;
-            store(o.index - band_lo, o.depth, o.scalar);
+            store(o.index - band_lo, o.depth, o.scalar, o.word);
         }
     }
     if (bp.y0 != 0u) {

@@ -3,7 +3,8 @@
 
 @group(0) @binding(10) var<storage, read_write> sub: array<atomic<u32>>;
 
-fn store(i: u32, z: f32, s: f32) {
+// (Shading is refused with layers on this tier: no room for the normal.)
+fn store(i: u32, z: f32, s: f32, w: u32) {
     let d = depths(fp.z_near);
     var v = ~pack32(quantise(d.lo, d.scale, z), table_nearest(fp.c_lo, fp.c_scale, s));
     for (var k = 0u; k < fp.layers; k++) {

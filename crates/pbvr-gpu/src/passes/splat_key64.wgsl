@@ -5,6 +5,7 @@
 
 @group(0) @binding(10) var<storage, read_write> sub: array<atomic<u64>>;
 
-fn store(i: u32, z: f32, s: f32) {
-    atomicMax(&sub[i], ~pack64(z, s));
+// `w` is what the particle carries as bits (its scalar's, or shaded its word).
+fn store(i: u32, z: f32, s: f32, w: u32) {
+    atomicMax(&sub[i], ~pack64_bits(z, w));
 }

@@ -6,8 +6,8 @@
 
 @group(0) @binding(10) var<storage, read_write> sub: array<atomic<u64>>;
 
-fn store(i: u32, z: f32, s: f32) {
-    var v = ~pack64(z, s);
+fn store(i: u32, z: f32, s: f32, w: u32) {
+    var v = ~pack64_bits(z, w);
     for (var k = 0u; k < fp.layers; k++) {
         let old = atomicMax(&sub[i * fp.layers + k], v);
         v = min(old, v);

@@ -56,15 +56,27 @@ fn split_main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nw
     let t = tets[c - gp.c0];
     let info = cellinfo[c - gp.c0];
     // The cell's vertex scalars and colour values (the same unless the scalars buffer holds a
-    // colour value after each scalar: fp.scal_stride 2).
+    // colour value after each scalar: fp.colored 1).
     let st = fp.scal_stride;
+    let co = fp.colored;
+    let go = fp.grad_off;
     var cs = vec4<f32>(scal[st * (c - gp.c0)]);
-    var cc = vec4<f32>(scal[st * (c - gp.c0) + st - 1u]);
+    var cc = vec4<f32>(scal[st * (c - gp.c0) + co]);
+    // Shaded: the cell's gradient at its vertices, component by component (cells hold theirs at
+    // their 4 vertices; points one each).
+    var gq = vec4<u32>(st * (c - gp.c0) + go) + vec4<u32>(0u, 3u, 6u, 9u);
     if (fp.cell_scalars == 0u) {
         let q = st * t;
         cs = vec4<f32>(scal[q.x], scal[q.y], scal[q.z], scal[q.w]);
-        let r = q + vec4<u32>(st - 1u);
+        let r = q + vec4<u32>(co);
         cc = vec4<f32>(scal[r.x], scal[r.y], scal[r.z], scal[r.w]);
+        gq = q + vec4<u32>(go);
+    }
+    var cg = array<vec4<f32>, 3>(vec4<f32>(0.0), vec4<f32>(0.0), vec4<f32>(0.0));
+    if (go != 0u) {
+        for (var k = 0u; k < 3u; k++) {
+            cg[k] = vec4<f32>(scal[gq.x + k], scal[gq.y + k], scal[gq.z + k], scal[gq.w + k]);
+        }
     }
     var stack: array<Node, STACK>;
     var sp = 1u;
@@ -121,6 +133,17 @@ fn split_main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nw
                 }
                 plan[g + 4u] = bitcast<vec4<u32>>(sv);
                 plan[g + 5u] = bitcast<vec4<u32>>(cv);
+                if (go != 0u) {
+                    for (var k = 0u; k < 3u; k++) {
+                        var gv: vec4<f32>;
+                        let ck = cg[k];
+                        for (var v = 0u; v < 4u; v++) {
+                            let w = n.s[v];
+                            gv[v] = w.x * ck.x + w.y * ck.y + w.z * ck.z + w.w * ck.w;
+                        }
+                        plan[g + 6u + k] = bitcast<vec4<u32>>(gv);
+                    }
+                }
             }
             continue;
         }
