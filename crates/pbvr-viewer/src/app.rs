@@ -798,6 +798,10 @@ impl ViewerApp {
         ui.heading("Transfer function");
         changed |= self.tf_editor(ui);
 
+        ui.separator();
+        ui.heading("Shading");
+        changed |= self.shading_editor(ui);
+
         if self.session.volumes().len() > 1 || self.loader.is_some() {
             ui.separator();
             ui.heading("Volumes");
@@ -848,6 +852,72 @@ impl ViewerApp {
             ui.label(&self.status);
         }
         changed
+    }
+
+    /// The shading block: on/off and smooth or flat normals draw new particles; the
+    /// coefficients, two-sided lighting and the light (the headlight, or an eye-space direction
+    /// set by dragging in the pad: it turns with the camera) are applied at resolve, so they
+    /// recolour the shown particles. Returns whether a new frame is needed.
+    fn shading_editor(&mut self, ui: &mut egui::Ui) -> bool {
+        use pbvr_core::scene::shading::{Light, NormalsKind};
+        let before = self.session.scene.shading;
+        let mut sh = before;
+        ui.horizontal(|ui| {
+            ui.checkbox(&mut sh.enabled, "shade by the gradient");
+            ui.add_enabled_ui(sh.enabled, |ui| {
+                ui.radio_value(&mut sh.normals, NormalsKind::Smooth, "smooth");
+                ui.radio_value(&mut sh.normals, NormalsKind::Flat, "flat");
+            });
+        });
+        ui.add_enabled_ui(sh.enabled, |ui| {
+            ui.horizontal(|ui| {
+                for (label, v, hi) in [
+                    ("ambient", &mut sh.ambient, 1.0),
+                    ("diffuse", &mut sh.diffuse, 1.0),
+                    ("specular", &mut sh.specular, 1.0),
+                ] {
+                    let l = ui.label(label);
+                    ui.add(egui::DragValue::new(v).range(0.0..=hi).speed(0.01)).labelled_by(l.id);
+                }
+            });
+            ui.horizontal(|ui| {
+                let l = ui.label("power");
+                ui.add(egui::DragValue::new(&mut sh.specular_power).range(0.0..=200.0).speed(0.5)).labelled_by(l.id);
+                ui.checkbox(&mut sh.two_sided, "two-sided");
+                let mut head = sh.light == Light::Headlight;
+                if ui.checkbox(&mut head, "headlight").changed() {
+                    sh.light = if head { Light::Headlight } else { Light::Direction([0.4, 0.4, -0.82]) };
+                }
+            });
+            if let Light::Direction(d) = sh.light {
+                // The pad: the light's eye-space x and y (z towards the scene), dragged.
+                let (rect, resp) = ui.allocate_exact_size(Vec2::splat(72.0), Sense::click_and_drag());
+                let c = rect.center();
+                let r = rect.width() * 0.5;
+                let p = ui.painter();
+                p.circle_stroke(c, r, egui::Stroke::new(1.0, Color32::GRAY));
+                p.circle_filled(Pos2::new(c.x + d[0] as f32 * r, c.y - d[1] as f32 * r), 4.0, Color32::YELLOW);
+                if let Some(at) = resp.interact_pointer_pos() {
+                    let (mut x, mut y) = (((at.x - c.x) / r) as f64, ((c.y - at.y) / r) as f64);
+                    let m = (x * x + y * y).sqrt();
+                    if m > 0.99 {
+                        x *= 0.99 / m;
+                        y *= 0.99 / m;
+                    }
+                    sh.light = Light::Direction([x, y, -(1.0 - x * x - y * y).max(0.0).sqrt()]);
+                }
+            }
+        });
+        if sh == before {
+            return false;
+        }
+        self.session.scene.shading = sh;
+        if sh.particle_part() == before.particle_part() && self.session.recolor() {
+            self.upload_pending = true;
+            return false;
+        }
+        self.session.touch();
+        true
     }
 
     /// Writes the screenshot the button asked for once its picture has come back.
@@ -1281,6 +1351,11 @@ mod ui_tests {
     const SCENE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/scenes/rfa_small.json");
 
     fn harness(max_ensembles: u32) -> Harness<'static, ViewerApp> {
+        harness_sized(max_ensembles, Vec2::new(1000.0, 620.0))
+    }
+
+    /// [`harness`] in a window of `size` (a tall one shows the whole side panel).
+    fn harness_sized(max_ensembles: u32, size: Vec2) -> Harness<'static, ViewerApp> {
         let path = Path::new(SCENE);
         assert!(path.is_file(), "test data missing: {}", path.display());
         let scene = Scene::load(path).unwrap();
@@ -1289,7 +1364,7 @@ mod ui_tests {
         let mut session = Session::new(vec![volume], scene, Box::new(CpuBackend::default()), 1e3).unwrap();
         session.max_ensembles = max_ensembles;
         let app = ViewerApp::new(session, None, None, Arc::new(Mutex::new(None)));
-        Harness::builder().with_size(Vec2::new(1000.0, 620.0)).wgpu().build_eframe(move |_cc| app)
+        Harness::builder().with_size(size).wgpu().build_eframe(move |_cc| app)
     }
 
     fn steps(h: &mut Harness<'_, ViewerApp>, n: usize) {
@@ -1366,6 +1441,30 @@ mod ui_tests {
         // The shown picture is what a fresh render of the edited scene gives (same particles).
         let (fresh, _) = pbvr_core::render(s.mesh(), &s.rest_scene(), &Default::default()).unwrap();
         assert!(fresh == *s.picture(), "the recoloured picture is not the edited scene's");
+    }
+
+    /// The shading checkbox lights the picture (the edited scene's, drawn anew); a coefficient
+    /// changed afterwards recolours the same particles (the picture is a fresh render of the
+    /// edited scene), and the headlight turned off gives a light to drag.
+    #[test]
+    fn shading_is_switched_on_and_relit_by_its_coefficients() {
+        let mut h = harness_sized(1, Vec2::new(1000.0, 1400.0));
+        steps(&mut h, 3);
+        let unshaded = h.state().session.picture().clone();
+        h.get_by_label("shade by the gradient").click();
+        steps(&mut h, 3);
+        let s = &h.state().session;
+        assert!(s.scene.shading.enabled, "the checkbox turns shading on");
+        assert!(*s.picture() != unshaded, "shading changed the picture");
+        let (fresh, _) = pbvr_core::render(s.mesh(), &s.rest_scene(), &Default::default()).unwrap();
+        assert!(fresh == *s.picture(), "the shaded picture is not the scene's");
+        h.get_by_label("headlight").click();
+        steps(&mut h, 3);
+        let s = &h.state().session;
+        assert!(matches!(s.scene.shading.light, pbvr_core::scene::shading::Light::Direction(_)));
+        assert_eq!(s.ensembles(), 1, "a new light is a recolour of the one ensemble shown");
+        let (fresh, _) = pbvr_core::render(s.mesh(), &s.rest_scene(), &Default::default()).unwrap();
+        assert!(fresh == *s.picture(), "the relit picture is not the edited scene's");
     }
 
     /// "colour by" another field: that field's range colours, the opacity points stay in the
