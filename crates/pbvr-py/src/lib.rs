@@ -638,6 +638,22 @@ impl PyScene {
         self.set_block("opacity_field", value)
     }
 
+    /// The `shading` block as a dict, every key written (`enabled` false when the scene has
+    /// none). Setting it is checked by the scene parser (a given block is on unless it says
+    /// `"enabled": False`; None removes it).
+    #[getter]
+    fn shading(&self, py: Python<'_>) -> PyResult<Py<PyAny>> {
+        json_to_py(py, &self.scene.shading.to_json())
+    }
+
+    #[setter(shading)]
+    fn set_shading(&mut self, value: &Bound<'_, PyAny>) -> PyResult<()> {
+        if value.is_none() {
+            return self.set_key("shading", "null");
+        }
+        self.set_block("shading", value)
+    }
+
     /// The `derived_fields` block as a dict (name -> expression; empty when none). Setting
     /// it is checked by the scene parser (syntax; the names when a mesh is drawn).
     #[getter]

@@ -95,6 +95,7 @@ def render(
     color_field=None,
     opacity_field=None,
     derived_fields=None,
+    shading=None,
 ):
     """Render ``mesh`` and return an :class:`Image`.
 
@@ -123,6 +124,9 @@ def render(
             (the scene's keys; each defaults to ``field``).
         derived_fields: dict name -> expression of new fields (docs/scene.md), usable as
             ``field``, ``color_field`` or ``opacity_field``; ``mesh`` itself is not changed.
+        shading: light the particles by the field's gradient: ``True`` for VTK's defaults, or
+            a dict as the scene's ``shading`` block (ambient, diffuse, specular,
+            specular_power, two_sided, light, normals; docs/rendering.md).
     """
     mesh = _as_mesh(mesh)
     partial = {}
@@ -134,6 +138,10 @@ def render(
         partial["opacity_field"] = opacity_field
     if derived_fields:
         partial["derived_fields"] = dict(derived_fields)
+    if shading is True:
+        partial["shading"] = {}
+    elif shading:
+        partial["shading"] = dict(shading)
     if camera is not None:
         partial["camera"] = camera
     if transfer_function is not None:
@@ -160,14 +168,16 @@ def render_scene(scene, *, mesh=None, method="particles", backend="auto", thread
 
     ``overrides`` are the CLI's flags as keyword arguments: ``mode``, ``particles``,
     ``subpixel_level``, ``ensembles``, ``seed``, ``layers``, ``size=(w, h)``,
-    ``depth_enhancement``. A scene file may leave blocks out (they take the mesh's
+    ``depth_enhancement``, ``shade`` (``--shade``: shading on). A scene file may leave blocks out (they take the mesh's
     defaults, as ``pbvr render`` does). The same scene and overrides give the same pixels as
     ``pbvr render SCENE -o OUT.png`` with the same flags. ``mesh`` draws a
     :class:`Mesh` already in memory instead of loading the scene's mesh file.
     """
     if not isinstance(scene, Scene):
         scene = _os.fspath(scene)
-    allowed = {"mode", "particles", "subpixel_level", "ensembles", "seed", "layers", "size", "depth_enhancement"}
+    allowed = {
+        "mode", "particles", "subpixel_level", "ensembles", "seed", "layers", "size", "depth_enhancement", "shade",
+    }
     unknown = sorted(set(overrides) - allowed)
     if unknown:
         raise RefusedError(f"unknown override(s) {', '.join(unknown)} (allowed: {', '.join(sorted(allowed))})")
@@ -178,7 +188,9 @@ def render_scene(scene, *, mesh=None, method="particles", backend="auto", thread
     return _pbvr._render_scene(scene, mesh, method=method, backend=backend, threads=threads, **overrides)
 
 
-_OVERRIDES = {"mode", "particles", "subpixel_level", "ensembles", "seed", "layers", "size", "depth_enhancement"}
+_OVERRIDES = {
+    "mode", "particles", "subpixel_level", "ensembles", "seed", "layers", "size", "depth_enhancement", "shade",
+}
 
 
 def _overrides(overrides):

@@ -128,6 +128,7 @@ class Scene:
     derived_fields: dict[str, str]
     color_field: Optional[str]
     opacity_field: Optional[str]
+    shading: dict[str, Any]
     @staticmethod
     def load(path: PathLike) -> "Scene":
         """Reads a scene file."""
@@ -167,6 +168,7 @@ def render(
     color_field: Optional[str] = None,
     opacity_field: Optional[str] = None,
     derived_fields: Optional[Mapping[str, str]] = None,
+    shading: Union[bool, Mapping[str, Any], None] = None,
 ) -> Image:
     """Renders a mesh; defaults for everything not given."""
 
@@ -185,6 +187,7 @@ def render_scene(
     layers: Optional[int] = None,
     size: Optional[Tuple[int, int]] = None,
     depth_enhancement: Optional[bool] = None,
+    shade: Optional[bool] = None,
 ) -> Image:
     """Renders a scene with pbvr render's overrides: the CLI's pixels."""
 
