@@ -1,7 +1,8 @@
 //! `pbvr converge`: measured convergence figures (docs/quality.md). For each scene, at a
 //! reduced size, renders our exact ray caster as the reference and sweeps the particle
-//! renderer: ensembles (physical and paper), subpixel level, p_max (paper), layers (3D
-//! superimposing), an equal-time comparison, and depth enhancement; writes PNG plots
+//! renderer: ensembles (physical and paper, and physical shaded against the shaded ray
+//! caster), subpixel level, p_max (paper), layers (3D superimposing), an equal-time
+//! comparison, and depth enhancement; writes PNG plots
 //! (plotters, bitmap backend, the bundled DejaVu Sans font), `convergence.json` and the
 //! markdown tables `convergence.md` into the output folder.
 
@@ -81,10 +82,22 @@ fn mode_name(m: Mode) -> &'static str {
 impl Case<'_> {
     /// Renders `s` and compares it with this case's reference.
     fn measure(&self, s: &Scene, threads: Option<usize>, sweep: &'static str, x: f64) -> Result<Point> {
+        self.measure_against(&self.reference, s, threads, sweep, x)
+    }
+
+    /// Renders `s` and compares it with `reference`.
+    fn measure_against(
+        &self,
+        reference: &Rgb8,
+        s: &Scene,
+        threads: Option<usize>,
+        sweep: &'static str,
+        x: f64,
+    ) -> Result<Point> {
         let t = Instant::now();
         let (pic, st) = render(self.mesh, s, &RenderOptions { threads })?;
         let seconds = t.elapsed().as_secs_f64();
-        let m = compare(&rgb8(&pic), &self.reference)?;
+        let m = compare(&rgb8(&pic), reference)?;
         let p = Point {
             scene: self.name.clone(),
             sweep,
@@ -164,6 +177,14 @@ pub fn run(a: Args) -> Result<()> {
                 continue;
             }
             points.push(case.measure(&with(&physical(s), |t| t.pbvr.ensembles = e), th, "ensembles", e as f64)?);
+        }
+        // Shading on (the defaults: headlight, two-sided): physical mode against the shaded ray
+        // caster, the same ensembles.
+        let shaded = with(s, |t| t.shading = pbvr_core::scene::shading::Shading::on());
+        let shaded_ref = rgb8(&raycast::render(case.mesh, &shaded)?.0);
+        for &e in ens_list.iter().filter(|&&e| e <= 64) {
+            let sc = with(&physical(&shaded), |t| t.pbvr.ensembles = e);
+            points.push(case.measure_against(&shaded_ref, &sc, th, "shaded_ensembles", e as f64)?);
         }
         // Ensembles, paper (its limit is not the integral: a plateau is expected).
         if s.pbvr.particles.is_some() {
@@ -339,6 +360,19 @@ pub fn run(a: Args) -> Result<()> {
         "subpixel level l",
         false,
         &sub,
+    )?;
+    let mut shade = sel("ensembles", "physical");
+    for (name, v) in shade.iter_mut() {
+        v.retain(|p| p.0 <= 64.0);
+        *name = format!("{name}, unshaded");
+    }
+    shade.extend(sel("shaded_ensembles", "physical").into_iter().map(|(n, v)| (format!("{n}, shaded"), v)));
+    plot(
+        &a.out_dir.join("psnr_shading.png"),
+        "Shading: PSNR vs ensembles against the shaded ray caster",
+        "ensembles",
+        true,
+        &shade,
     )?;
     plot(
         &a.out_dir.join("psnr_particles.png"),
