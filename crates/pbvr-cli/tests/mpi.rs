@@ -188,3 +188,46 @@ fn partitioned_pieces_per_rank_and_a_failing_rank() {
     assert!(t.elapsed() < Duration::from_secs(100));
     std::fs::remove_dir_all(&d).ok();
 }
+
+/// `--mpi --shade`: each rank makes the gradients of its slice, with the whole mesh's range and
+/// bounds for the floor; only the smooth normals of the vertices on the slices' shared faces
+/// differ from one process (they average the rank's own cells: seams along the cuts, measured
+/// 96.7 % of pixels within 2/255 and 51.7 dB at 3 ranks), and flat normals (each cell's own)
+/// give the single-process PNG.
+#[test]
+fn shaded_ranks_draw_the_single_process_picture() {
+    let d = tmp("shade");
+    let scene = shared().join("scenes/rfa.json");
+    let scene = scene.to_str().unwrap();
+    let want = d.join("single.png");
+    let mut args = vec!["render", scene, "-o", want.to_str().unwrap(), "--shade"];
+    args.extend(SMALL);
+    single(&args);
+    let got = d.join("mpi.png");
+    let mut args = vec!["render", scene, "-o", got.to_str().unwrap(), "--shade", "--mpi"];
+    args.extend(SMALL);
+    check(mpirun(3, &args, Duration::from_secs(300)), "3 shaded ranks");
+    let m = pbvr_core::compare::compare_files(&want, &got).unwrap();
+    assert!(
+        m.within_2 >= 0.95 && m.psnr >= 45.0,
+        "shaded ranks: {:.3} % within 2/255 of one process, {:.1} dB",
+        100.0 * m.within_2,
+        m.psnr
+    );
+    // Flat normals are each cell's own: the same PNG.
+    let flat = d.join("flat.json");
+    let mut s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(scene).unwrap()).unwrap();
+    s["mesh"] = serde_json::json!(shared().join("datasets/rfa.vtu"));
+    s["shading"] = serde_json::json!({"normals": "flat"});
+    std::fs::write(&flat, s.to_string()).unwrap();
+    let flat = flat.to_str().unwrap();
+    let (w, g) = (d.join("single-flat.png"), d.join("mpi-flat.png"));
+    let mut args = vec!["render", flat, "-o", w.to_str().unwrap()];
+    args.extend(SMALL);
+    single(&args);
+    let mut args = vec!["render", flat, "-o", g.to_str().unwrap(), "--mpi"];
+    args.extend(SMALL);
+    check(mpirun(3, &args, Duration::from_secs(300)), "3 ranks, flat normals");
+    same_png(&w, &g, "rfa flat normals, 3 ranks");
+    std::fs::remove_dir_all(&d).ok();
+}

@@ -450,7 +450,7 @@ impl<B: Backend> Frame<B> {
                 // Made before the old ones are dropped: caches keyed by the gradients' address
                 // (kept particles, the GPU's resident copy) never see a reused one.
                 let g = Gradients::of(mesh, scalars, s.shading.normals);
-                self.gradients = Some((key, g, gradient_floor2(mesh, scalars)));
+                self.gradients = Some((key, g, gradient_floor2(mesh, field.min, field.max)));
             }
         }
         let (Some(cache), Some(tables)) = (&self.cache, &self.tables) else {

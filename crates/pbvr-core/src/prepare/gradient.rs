@@ -130,20 +130,14 @@ fn cell_to_point(mesh: &Mesh, v: &[f32]) -> Vec<f32> {
     sum.iter().map(|(s, w)| if *w > 0.0 { (s / w) as f32 } else { 0.0 }).collect()
 }
 
-/// The floor below which a particle is drawn unshaded: |∇s|² < (1 % of the field's range ÷
-/// the mesh's bounding-box diagonal)², the range over the finite values of `scalars`.
-pub fn gradient_floor2(mesh: &Mesh, scalars: Scalars<'_>) -> f32 {
-    let v = match scalars {
-        Scalars::Point(v) | Scalars::Cell(v) => v,
-    };
-    let (lo, hi) = v
-        .par_iter()
-        .filter(|x| x.is_finite())
-        .fold(|| (f32::INFINITY, f32::NEG_INFINITY), |(a, b), &x| (a.min(x), b.max(x)))
-        .reduce(|| (f32::INFINITY, f32::NEG_INFINITY), |(a, b), (c, d)| (a.min(c), b.max(d)));
-    let range = if hi > lo { (hi - lo) as f64 } else { 0.0 };
+/// The floor below which a particle is drawn unshaded: |∇s|² < (1 % of the field's range
+/// `[min, max]` ÷ the mesh's bounding-box diagonal)². Both come from the field's and the mesh's
+/// own records, so a distributed renderer that agrees them across its pieces (`--mpi` does) gets
+/// the whole mesh's floor on every piece.
+pub fn gradient_floor2(mesh: &Mesh, min: f64, max: f64) -> f32 {
+    let range = if max > min { max - min } else { 0.0 };
     let diag = mesh.bounds.diagonal();
-    let g = if diag > 0.0 { 0.01 * range / diag } else { 0.0 };
+    let g = if diag > 0.0 && range.is_finite() { 0.01 * range / diag } else { 0.0 };
     (g * g) as f32
 }
 
@@ -188,7 +182,7 @@ mod tests {
         }
         // s runs from 1 − 3 = −2 to 1 + 4 + 0.5 = 5.5 over a diagonal of √6.
         let want = 0.01 * 7.5 / 6f64.sqrt();
-        assert!((gradient_floor2(&m, scalars) as f64 - want * want).abs() < 1e-9);
+        assert!((gradient_floor2(&m, f.min, f.max) as f64 - want * want).abs() < 1e-9);
         assert_eq!(tet_gradient([[0.0; 3]; 4], [1.0, 2.0, 3.0, 4.0]), [0.0; 3]);
     }
 }

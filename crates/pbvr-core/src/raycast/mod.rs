@@ -260,7 +260,7 @@ pub fn render_with(
             Location::Cell => crate::prepare::Scalars::Cell(&field.values),
         };
         let g = Gradients::of(mesh, scalars, scene.shading.normals);
-        (g, gradient_floor2(mesh, scalars))
+        (g, gradient_floor2(mesh, field.min, field.max))
     });
     let shade = gradients.as_ref().map(|(g, floor)| RayShade {
         gradients: g,
