@@ -157,8 +157,11 @@ pub fn scene(data: &[u8]) {
         return check_error(&e);
     }
     let saved = defaults::to_json_text(&s, "m.vtu");
-    if let Err(e) = Scene::parse(&saved, folder()) {
-        panic!("a completed scene does not parse again: {e}\n{saved}");
+    match Scene::parse(&saved, folder()) {
+        Err(e) => panic!("a completed scene does not parse again: {e}\n{saved}"),
+        // The shading block round trips whole when it is on (off, it is not written).
+        Ok(back) if s.shading.enabled => assert_eq!(back.shading, s.shading, "{saved}"),
+        Ok(_) => {}
     }
 }
 

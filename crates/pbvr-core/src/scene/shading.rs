@@ -111,7 +111,8 @@ impl Shading {
                     if !(n > 1e-12) {
                         return Err(Error::scene("shading.light", "a direction must not be zero"));
                     }
-                    Light::Direction(d.map(|c| c / n))
+                    // (A unit vector as written back is kept as is: a saved scene reads back equal.)
+                    Light::Direction(if (n - 1.0).abs() < 1e-12 { d } else { d.map(|c| c / n) })
                 }
                 _ => {
                     return Err(Error::scene(
