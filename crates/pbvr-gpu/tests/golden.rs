@@ -107,6 +107,20 @@ fn all_sections(tier: Option<Tier>) {
         })
         .collect();
     check(&g, Op::Zeta, &s, &zeta);
+    // Shading's normal code and its decoding (pbvr-kernels `shade`).
+    let normals: Vec<_> = list(&v["shade"]["encode"])
+        .iter()
+        .map(|c| {
+            let mut input = words(&c["gradient"]);
+            input.push(u(&c["g_min2"]));
+            let want = match c["normal"].as_array() {
+                None => vec![u(&c["code"]), 0, 0, 0, 0],
+                Some(n) => vec![u(&c["code"]), u(&n[0]), u(&n[1]), u(&n[2]), 1],
+            };
+            (input, want)
+        })
+        .collect();
+    check(&g, Op::Normal, &s, &normals);
     // Whole candidates: frame and cell constants in the probe's 32-word layout.
     let cand = &v["candidate"];
     let frames = list(&cand["frames"]);

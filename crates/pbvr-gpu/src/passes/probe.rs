@@ -35,6 +35,9 @@ pub enum Op {
     Zeta = 8,
     /// `candidate`: see probe.wgsl for the 32-word layout → kind, index, depth, scalar.
     Candidate = 9,
+    /// `encode_normal` then `decode_normal`: gradient (3 f32), floor g_min² → code, the
+    /// decoded normal's 3 f32 and 1 (0 and zeros for `UNSHADED`).
+    Normal = 10,
 }
 
 /// Tables and ranges a probe uses.

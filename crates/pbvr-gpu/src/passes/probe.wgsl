@@ -112,6 +112,15 @@ fn probe_main(@builtin(global_invocation_id) g: vec3<u32>) {
             outp[o + 2u] = bitcast<u32>(r.depth);
             outp[o + 3u] = bitcast<u32>(r.scalar);
         }
+        case 10u: {
+            let code = encode_normal(vec3<f32>(num(0u), num(1u), num(2u)), num(3u));
+            let n = decode_normal(code);
+            outp[o] = code;
+            outp[o + 1u] = bitcast<u32>(n.x);
+            outp[o + 2u] = bitcast<u32>(n.y);
+            outp[o + 3u] = bitcast<u32>(n.z);
+            outp[o + 4u] = u32(n.w);
+        }
         default: {}
     }
 }
