@@ -146,23 +146,13 @@ mod tests {
     use super::*;
     use crate::mesh::{Field, Location};
 
-    /// A cube of 6 tetrahedra with point field s = 1 + 2x − 3y + 0.5z and its cell average.
+    /// A generated block over [0, 2] × [0, 1] × [0, 1] with point field s = 1 + 2x − 3y + 0.5z.
     fn cube() -> Mesh {
-        let pts: Vec<[f32; 3]> =
-            (0..8).map(|i| [2.0 * (i & 1) as f32, ((i >> 1) & 1) as f32, (i >> 2) as f32]).collect();
-        let p64 = |i: u32| pts[i as usize].map(|c| c as f64);
-        let tets: Vec<[u32; 4]> = [[0, 1, 3, 7], [0, 1, 5, 7], [0, 2, 3, 7], [0, 2, 6, 7], [0, 4, 5, 7], [0, 4, 6, 7]]
-            .into_iter()
-            .map(|t: [u32; 4]| {
-                if signed_volume(p64(t[0]), p64(t[1]), p64(t[2]), p64(t[3])) > 0.0 {
-                    t
-                } else {
-                    [t[0], t[2], t[1], t[3]]
-                }
-            })
-            .collect();
-        let s: Vec<f64> = pts.iter().map(|p| 1.0 + 2.0 * p[0] as f64 - 3.0 * p[1] as f64 + 0.5 * p[2] as f64).collect();
-        Mesh::new(pts, tets, vec![Field::from_f64("s", Location::Point, 1, &s)]).unwrap()
+        let m =
+            crate::generate::Block { dims: [3, 2, 2], lo: [0.0; 3], hi: [2.0, 1.0, 1.0] }.build(&["linear"]).unwrap();
+        let s: Vec<f64> =
+            m.points.iter().map(|p| 1.0 + 2.0 * p[0] as f64 - 3.0 * p[1] as f64 + 0.5 * p[2] as f64).collect();
+        Mesh::new(m.points, m.tets, vec![Field::from_f64("s", Location::Point, 1, &s)]).unwrap()
     }
 
     #[test]
