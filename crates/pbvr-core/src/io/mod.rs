@@ -7,6 +7,7 @@
 //! ([`raw::build`]) directly.
 
 mod gmsh;
+pub mod grid;
 mod legacy;
 mod num;
 pub(crate) mod raw;
@@ -82,16 +83,18 @@ pub fn detect(path: &Path, head: &[u8]) -> Option<Format> {
         if memchr::memmem::find(tag, b"\"Collection\"").is_some() {
             return Some(Format::Pvd);
         }
-        if memchr::memmem::find(tag, b"\"PUnstructuredGrid\"").is_some() {
-            return Some(Format::Pvtu);
+        for parallel in [&b"\"PUnstructuredGrid\""[..], b"\"PImageData\"", b"\"PRectilinearGrid\"", b"\"PStructuredGrid\""] {
+            if memchr::memmem::find(tag, parallel).is_some() {
+                return Some(Format::Pvtu);
+            }
         }
         return Some(Format::Vtu);
     }
     let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
     match ext.as_str() {
         "vtk" => Some(Format::Legacy),
-        "vtu" => Some(Format::Vtu),
-        "pvtu" => Some(Format::Pvtu),
+        "vtu" | "vti" | "vtr" | "vts" => Some(Format::Vtu),
+        "pvtu" | "pvti" | "pvtr" | "pvts" => Some(Format::Pvtu),
         "pvd" => Some(Format::Pvd),
         "msh" => Some(Format::Gmsh),
         _ => None,

@@ -1,6 +1,8 @@
 //! VTK XML readers: `.vtu` (ascii, inline base64, appended base64 and appended
-//! raw, UInt32/UInt64 headers, zlib, LZ4 and LZMA blocks decompressed in parallel), `.pvtu`
-//! (pieces merged) and `.pvd` (a time series; the first dataset is loaded).
+//! raw, UInt32/UInt64 headers, zlib, LZ4 and LZMA blocks decompressed in parallel), the
+//! structured grids `.vti`, `.vtr`, `.vts` (every encoding the same; their cells are made by
+//! `io::grid`), the parallel forms `.pvtu`, `.pvti`, `.pvtr`, `.pvts` (pieces merged) and `.pvd`
+//! (a time series; the first dataset is loaded).
 //!
 //! Why not `vtkio`: checked (vtkio 0.6, docs/formats.md): it fails on 20 of
 //! our 34 readable VTU files, among them `rfa.vtu`, `fighter.vtu`, every
@@ -41,6 +43,10 @@ struct Piece {
     cell_arrays: Vec<ArrayMeta>,
     scalars_attr: Vec<(String, String)>,
     source: Option<String>,
+    /// A structured grid piece's `Extent`.
+    extent: Option<String>,
+    /// A rectilinear grid's three `<Coordinates>` arrays.
+    coords: Vec<ArrayMeta>,
 }
 
 /// What the XML header said.
@@ -53,6 +59,8 @@ struct Doc {
     pieces: Vec<Piece>,
     datasets: Vec<(f64, String)>,
     appended_raw: bool,
+    /// Attributes of the dataset element (`WholeExtent`, `Origin`, `Spacing`, `Direction`).
+    grid: Vec<(String, String)>,
 }
 
 fn attr(e: &BytesStart, key: &[u8]) -> Option<String> {
@@ -140,8 +148,17 @@ fn parse_doc(file: &str, xml: &[u8]) -> Result<Doc> {
                                 points: num(b"NumberOfPoints")?,
                                 cells: num(b"NumberOfCells")?,
                                 source: attr(e, b"Source"),
+                                extent: attr(e, b"Extent"),
                                 ..Piece::default()
                             });
+                        }
+                        "ImageData" | "RectilinearGrid" | "StructuredGrid" | "PImageData" | "PRectilinearGrid"
+                        | "PStructuredGrid" => {
+                            for k in ["WholeExtent", "Origin", "Spacing", "Direction"] {
+                                if let Some(v) = attr(e, k.as_bytes()) {
+                                    doc.grid.push((k.into(), v));
+                                }
+                            }
                         }
                         "PointData" | "CellData" => {
                             if let (Some(p), Some(s)) = (doc.pieces.last_mut(), attr(e, b"Scalars")) {
@@ -232,6 +249,7 @@ fn place(doc: &mut Doc, stack: &[String], m: ArrayMeta) {
         Some("CellData") => p.cell_data.push(m),
         Some("Points") if p.points_array.is_none() => p.points_array = Some(m),
         Some("Cells") => p.cell_arrays.push(m),
+        Some("Coordinates") => p.coords.push(m),
         _ => {}
     }
 }
@@ -512,33 +530,22 @@ pub fn read_vtu_bytes(file: &str, bytes: &[u8], progress: &dyn Fn(f64)) -> Resul
     let (xml, appended, raw) = split_appended(bytes);
     let mut doc = parse_doc(file, xml)?;
     doc.appended_raw = raw;
-    if doc.kind != "UnstructuredGrid" {
-        return Err(Error::parse(
-            file,
-            "VTKFile",
-            format!("type=\"{}\" is not supported here (UnstructuredGrid only)", doc.kind),
-        ));
+    let structured = matches!(doc.kind.as_str(), "ImageData" | "RectilinearGrid" | "StructuredGrid");
+    if doc.kind != "UnstructuredGrid" && !structured {
+        return Err(Error::parse(file, "VTKFile", not_a_volume(&doc.kind)));
     }
     if doc.pieces.is_empty() {
         return Err(Error::parse(file, "Piece", "no <Piece> in the file"));
     }
-    let mut offsets: Vec<usize> = doc
-        .pieces
-        .iter()
-        .flat_map(|p| {
-            p.point_data
-                .iter()
-                .chain(&p.cell_data)
-                .chain(&p.points_array)
-                .chain(&p.cell_arrays)
-                .filter_map(|m| m.offset)
-        })
-        .collect();
-    offsets.sort_unstable();
-    offsets.dedup();
-    let ctx = Ctx { file, doc: &doc, appended, file_len: bytes.len(), offsets, claimed: Default::default() };
+    let ctx = doc_ctx(file, &doc, appended, bytes.len());
     let mut out = RawMesh { file: file.to_string(), ..RawMesh::default() };
     let np_total = doc.pieces.len();
+    if structured {
+        let pieces = doc.pieces.iter().map(|p| read_grid_piece(&ctx, p)).collect::<Result<Vec<_>>>()?;
+        let (g, pf, cf) = super::grid::assemble(file, pieces)?;
+        progress(0.6);
+        return g.into_raw(file, pf, cf);
+    }
     for (pi, p) in doc.pieces.iter().enumerate() {
         let part = read_piece(&ctx, p)?;
         merge(&mut out, part, file)?;
@@ -628,6 +635,121 @@ fn read_piece(ctx: &Ctx, p: &Piece) -> Result<RawMesh> {
     })
 }
 
+/// The sentence for a file that is not a volume pbvr draws.
+fn not_a_volume(kind: &str) -> String {
+    let what = match kind {
+        "PolyData" | "PPolyData" => "a surface (points, lines, polygons)",
+        "HyperTreeGrid" => "a hyper-tree grid",
+        "" => "of no type",
+        _ => "not a volume pbvr reads",
+    };
+    format!(
+        "type=\"{kind}\" is {what}: pbvr renders volumes — unstructured grids of 3-D cells (.vtu), image data \
+         (.vti), rectilinear (.vtr) and structured (.vts) grids"
+    )
+}
+
+/// One piece of an image, rectilinear or structured grid (`io::grid`): its extent, where its
+/// points are, and its fields; the cells are the grid's hexahedra.
+fn read_grid_piece(ctx: &Ctx, p: &Piece) -> Result<super::grid::GridPiece> {
+    use super::grid::{parse_extent, parse_numbers, Grid, Positions};
+    let file = ctx.file;
+    let doc = ctx.doc;
+    let g = |k: &str| doc.grid.iter().find(|(n, _)| n == k).map(|(_, v)| v.as_str());
+    let ext_text = p.extent.as_deref().or(g("WholeExtent")).ok_or_else(|| {
+        Error::parse(file, "Piece", "missing Extent (and no WholeExtent on the dataset)".to_string())
+    })?;
+    let extent =
+        parse_extent(ext_text).ok_or_else(|| Error::parse(file, "Extent", format!("not six integers: \"{ext_text}\"")))?;
+    let dims = [0, 1, 2].map(|a| (extent[2 * a + 1] - extent[2 * a] + 1).max(0) as usize);
+    let n_points: usize = dims.iter().product();
+    let n_cells: usize = dims.iter().map(|&n| n.saturating_sub(1)).product();
+    let limit = ctx.file_len.saturating_mul(1100);
+    if n_points > limit && doc.kind != "ImageData" {
+        return Err(Error::parse(file, "Piece", format!("extent {extent:?} has more points than the file can hold")));
+    }
+    let num3 = |k: &str, default: [f64; 3]| -> Result<[f64; 3]> {
+        match g(k) {
+            None => Ok(default),
+            Some(t) => parse_numbers::<3>(t).ok_or_else(|| Error::parse(file, "ImageData", format!("{k}=\"{t}\" is not 3 numbers"))),
+        }
+    };
+    let positions = match doc.kind.as_str() {
+        "ImageData" => {
+            let direction = match g("Direction") {
+                None => [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
+                Some(t) => parse_numbers::<9>(t).ok_or_else(|| {
+                    Error::parse(file, "ImageData", format!("Direction=\"{t}\" is not 9 numbers"))
+                })?,
+            };
+            Positions::Image { origin: num3("Origin", [0.0; 3])?, spacing: num3("Spacing", [1.0; 3])?, direction }
+        }
+        "RectilinearGrid" => {
+            if p.coords.len() != 3 {
+                return Err(Error::parse(
+                    file,
+                    "Coordinates",
+                    format!("{} coordinate arrays, expected 3 (x, y, z)", p.coords.len()),
+                ));
+            }
+            let c: Vec<Vec<f64>> =
+                p.coords.iter().zip(dims).map(|(m, n)| ctx.floats(m, n)).collect::<Result<_>>()?;
+            Positions::Rectilinear([c[0].clone(), c[1].clone(), c[2].clone()])
+        }
+        _ => {
+            let pts = p
+                .points_array
+                .as_ref()
+                .ok_or_else(|| Error::parse(file, "Points", "missing array: no Points DataArray"))?;
+            if pts.components != 3 {
+                return Err(Error::parse(file, "Points", format!("Points has {} components, expected 3", pts.components)));
+            }
+            let xyz = ctx.floats(pts, n_points)?;
+            Positions::Points(xyz.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect())
+        }
+    };
+    let read = |list: &[ArrayMeta], n: usize| -> Result<Vec<RawField>> {
+        list.iter()
+            .map(|m| Ok(RawField { name: m.name.clone(), components: m.components, values: ctx.floats(m, n)? }))
+            .collect()
+    };
+    let point_fields = read(&p.point_data, n_points)?;
+    let cell_fields = read(&p.cell_data, n_cells)?;
+    let grid = Grid { extent, positions };
+    grid.check(file)?;
+    Ok((grid, point_fields, cell_fields))
+}
+
+/// The pieces of one structured-grid file (`.vti`, `.vtr`, `.vts`), not yet assembled.
+fn read_grid_bytes(file: &str, bytes: &[u8]) -> Result<Vec<super::grid::GridPiece>> {
+    let (xml, appended, raw) = split_appended(bytes);
+    let mut doc = parse_doc(file, xml)?;
+    doc.appended_raw = raw;
+    if !matches!(doc.kind.as_str(), "ImageData" | "RectilinearGrid" | "StructuredGrid") {
+        return Err(Error::parse(file, "VTKFile", format!("type=\"{}\" in a parallel structured grid", doc.kind)));
+    }
+    if doc.pieces.is_empty() {
+        return Err(Error::parse(file, "Piece", "no <Piece> in the file"));
+    }
+    let ctx = doc_ctx(file, &doc, appended, bytes.len());
+    doc.pieces.iter().map(|p| read_grid_piece(&ctx, p)).collect()
+}
+
+/// The reading context of a document: its appended arrays' offsets, sorted (to delimit them).
+fn doc_ctx<'a>(file: &'a str, doc: &'a Doc, appended: &'a [u8], file_len: usize) -> Ctx<'a> {
+    let mut offsets: Vec<usize> = doc
+        .pieces
+        .iter()
+        .flat_map(|p| {
+            let arrays = p.point_data.iter().chain(&p.cell_data).chain(&p.points_array);
+            arrays.chain(&p.cell_arrays).chain(&p.coords).filter_map(|m| m.offset)
+        })
+        .collect();
+    offsets.sort_unstable();
+    offsets.dedup();
+    Ctx { file, doc, appended, file_len, offsets, claimed: Default::default() }
+}
+
 fn names(list: &[ArrayMeta]) -> String {
     let v: Vec<&str> = list.iter().map(|m| m.name.as_str()).collect();
     if v.is_empty() {
@@ -688,8 +810,16 @@ pub fn read_pvtu(path: &Path, bytes: &[u8], progress: &dyn Fn(f64), linked: supe
 pub fn pvtu_sources(path: &Path, bytes: &[u8]) -> Result<Vec<PathBuf>> {
     let file = path.display().to_string();
     let doc = parse_doc(&file, bytes)?;
-    if doc.kind != "PUnstructuredGrid" {
-        return Err(Error::parse(&file, "VTKFile", format!("type=\"{}\", expected PUnstructuredGrid", doc.kind)));
+    if !matches!(doc.kind.as_str(), "PUnstructuredGrid" | "PImageData" | "PRectilinearGrid" | "PStructuredGrid") {
+        return Err(Error::parse(
+            &file,
+            "VTKFile",
+            format!(
+                "type=\"{}\", expected a parallel volume (PUnstructuredGrid, PImageData, PRectilinearGrid, \
+                 PStructuredGrid)",
+                doc.kind
+            ),
+        ));
     }
     if doc.pieces.is_empty() {
         return Err(Error::parse(&file, "Piece", "no <Piece Source=...> in the file"));
@@ -718,8 +848,22 @@ pub fn read_pvtu_pieces(
     let Some(chosen) = sources.get(which.clone()) else {
         return Err(Error::parse(&file, "Piece", format!("pieces {which:?} asked of {} pieces", sources.len())));
     };
-    let mut out = RawMesh { file: file.clone(), ..RawMesh::default() };
     let n = chosen.len();
+    let head = parse_doc(&file, split_appended(bytes).0)?;
+    if head.kind != "PUnstructuredGrid" {
+        // A parallel grid: its pieces assembled into one grid by their extents.
+        let mut pieces = Vec::new();
+        for (i, pp) in chosen.iter().enumerate() {
+            let b = linked(pp)?;
+            pieces.extend(read_grid_bytes(&pp.display().to_string(), &b)?);
+            progress((i + 1) as f64 / n.max(1) as f64 * 0.6);
+        }
+        let (g, pf, cf) = super::grid::assemble(&file, pieces)?;
+        let mut out = g.into_raw(&file, pf, cf)?;
+        out.notes.push(format!("{n} pieces assembled by their extents"));
+        return Ok(out);
+    }
+    let mut out = RawMesh { file: file.clone(), ..RawMesh::default() };
     for (i, pp) in chosen.iter().enumerate() {
         let b = linked(pp)?;
         let part = read_vtu_bytes(&pp.display().to_string(), &b, &|_| {})?;

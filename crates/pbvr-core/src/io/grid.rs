@@ -1,0 +1,370 @@
+//! Structured grids — VTK's image data, rectilinear and curvilinear (structured) grids —
+//! as the readers see them: an extent of points, their positions (origin, spacing and
+//! direction; three coordinate arrays; or every point given), and the cells between them.
+//! Each cell is handed to the mesh assembly as the hexahedron VTK's `cast_to_unstructured_grid`
+//! writes (corners (i, j, k), (i+1, j, k), (i+1, j+1, k), (i, j+1, k), then the same at k+1;
+//! cells ordered i fastest, then j, then k), so its six tetrahedra, their ids and the pictures
+//! are those of the same grid written as a `.vtu` of hexahedra. Cells hidden or duplicated by
+//! `vtkGhostType` (and cells touching a hidden point) become empty cells: they draw nothing.
+//!
+//! The grid is expanded into explicit cells here (at most [`MAX_GRID_CELLS`]); keeping it
+//! implicit (cells derived from the extent on the fly) is issue 26's next step.
+
+use super::raw::{RawField, RawMesh};
+use crate::error::{Error, Result};
+
+/// Most cells a grid is expanded into (each becomes 6 tetrahedra): about 1.6 GiB of assembled
+/// mesh at the cap.
+pub const MAX_GRID_CELLS: usize = 1 << 24;
+
+/// `vtkDataSetAttributes::DUPLICATECELL` and `HIDDENCELL`: cells that are not drawn.
+const GHOST_CELL_SKIP: u8 = 1 | 32;
+/// `vtkDataSetAttributes::HIDDENPOINT`: a cell touching such a point is not drawn.
+const GHOST_POINT_HIDDEN: u8 = 2;
+
+/// The name of VTK's ghost array (not a field to draw).
+pub const GHOST_ARRAY: &str = "vtkGhostType";
+
+/// Where a grid's points are.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Positions {
+    /// Image data: `origin + direction · (i·spacing_x, j·spacing_y, k·spacing_z)` for absolute
+    /// point indices (i, j, k) of the extent; `direction` row-major (VTK 9's `Direction`).
+    Image {
+        /// World position of index (0, 0, 0).
+        origin: [f64; 3],
+        /// Spacing along each index axis.
+        spacing: [f64; 3],
+        /// Orientation matrix, row-major.
+        direction: [f64; 9],
+    },
+    /// Rectilinear grid: one coordinate array per axis (lengths the extent's point counts).
+    Rectilinear([Vec<f64>; 3]),
+    /// Curvilinear grid: every point, i fastest.
+    Points(Vec<[f64; 3]>),
+}
+
+/// A structured grid piece.
+#[derive(Clone, Debug)]
+pub struct Grid {
+    /// Point index extent: x0, x1, y0, y1, z0, z1 (inclusive).
+    pub extent: [i64; 6],
+    /// Where the points are.
+    pub positions: Positions,
+}
+
+impl Grid {
+    /// Points along each axis.
+    pub fn dims(&self) -> [usize; 3] {
+        let e = self.extent;
+        [0, 1, 2].map(|a| (e[2 * a + 1] - e[2 * a] + 1).max(0) as usize)
+    }
+
+    /// Points of the piece.
+    pub fn n_points(&self) -> usize {
+        self.dims().iter().product()
+    }
+
+    /// Cells of the piece (each axis with points − 1 cells; 0 when an axis has one point).
+    pub fn n_cells(&self) -> usize {
+        self.dims().iter().map(|&n| n.saturating_sub(1)).product()
+    }
+
+    /// Checks the extent and the positions against each other; the error names `file`.
+    pub fn check(&self, file: &str) -> Result<()> {
+        let e = self.extent;
+        if (0..3).any(|a| e[2 * a + 1] < e[2 * a]) {
+            return Err(Error::parse(file, "Extent", format!("empty extent {e:?} (each axis needs max ≥ min)")));
+        }
+        let d = self.dims();
+        if d.iter().any(|&n| n < 2) {
+            return Err(Error::parse(
+                file,
+                "Extent",
+                format!(
+                    "a {}x{}x{} grid has no volume cells (one axis has a single point): pbvr draws 3-D cells",
+                    d[0], d[1], d[2]
+                ),
+            ));
+        }
+        let cells = self.n_cells();
+        if cells > MAX_GRID_CELLS {
+            return Err(Error::Refused(format!(
+                "{file}: a {}x{}x{} grid has {cells} cells, more than the {MAX_GRID_CELLS} pbvr expands into \
+                 tetrahedra for now (implicit grid cells are not done yet): crop or subsample it (ParaView's \
+                 Extract Subset, vtkExtractVOI)",
+                d[0], d[1], d[2]
+            )));
+        }
+        match &self.positions {
+            Positions::Image { origin, spacing, direction } => {
+                if !origin.iter().chain(spacing).chain(direction).all(|v| v.is_finite()) {
+                    return Err(Error::parse(file, "ImageData", "Origin, Spacing or Direction is not finite"));
+                }
+            }
+            Positions::Rectilinear(c) => {
+                for (a, (v, &n)) in c.iter().zip(&d).enumerate() {
+                    if v.len() != n {
+                        let axis = ["x", "y", "z"][a];
+                        return Err(Error::parse(
+                            file,
+                            "Coordinates",
+                            format!("{axis} coordinates: {} values for {n} points of the extent", v.len()),
+                        ));
+                    }
+                }
+            }
+            Positions::Points(p) => {
+                if p.len() != self.n_points() {
+                    return Err(Error::parse(
+                        file,
+                        "Points",
+                        format!("{} points for the extent's {}", p.len(), self.n_points()),
+                    ));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The piece's points, i fastest.
+    fn points(&self) -> Vec<[f64; 3]> {
+        let [nx, ny, nz] = self.dims();
+        let e = self.extent;
+        match &self.positions {
+            Positions::Points(p) => p.clone(),
+            Positions::Rectilinear([x, y, z]) => {
+                let mut out = Vec::with_capacity(nx * ny * nz);
+                for k in 0..nz {
+                    for j in 0..ny {
+                        for i in 0..nx {
+                            out.push([x[i], y[j], z[k]]);
+                        }
+                    }
+                }
+                out
+            }
+            Positions::Image { origin, spacing, direction: m } => {
+                let mut out = Vec::with_capacity(nx * ny * nz);
+                for k in 0..nz {
+                    for j in 0..ny {
+                        for i in 0..nx {
+                            let ijk = [(e[0] + i as i64) as f64, (e[2] + j as i64) as f64, (e[4] + k as i64) as f64];
+                            let s = [ijk[0] * spacing[0], ijk[1] * spacing[1], ijk[2] * spacing[2]];
+                            out.push(std::array::from_fn(|r| {
+                                origin[r] + m[3 * r] * s[0] + m[3 * r + 1] * s[1] + m[3 * r + 2] * s[2]
+                            }));
+                        }
+                    }
+                }
+                out
+            }
+        }
+    }
+
+    /// The piece as the mesh assembly takes it: its points, one hexahedron per cell (an empty
+    /// cell where `vtkGhostType` hides or duplicates it, or hides one of its points), and
+    /// the fields (the ghost array itself left out).
+    pub fn into_raw(self, file: &str, point_fields: Vec<RawField>, cell_fields: Vec<RawField>) -> Result<RawMesh> {
+        self.check(file)?;
+        let [nx, ny, _] = self.dims();
+        let [cx, cy, cz] = self.dims().map(|n| n - 1);
+        let ghost = |fields: &[RawField], n: usize| -> Option<Vec<u8>> {
+            let f = fields.iter().find(|f| f.name == GHOST_ARRAY && f.components == 1 && f.values.len() == n)?;
+            Some(f.values.iter().map(|&v| v as u8).collect())
+        };
+        let cell_ghost = ghost(&cell_fields, self.n_cells());
+        let point_ghost = ghost(&point_fields, self.n_points());
+        let p = |i: usize, j: usize, k: usize| (i + nx * (j + ny * k)) as i64;
+        let n = self.n_cells();
+        let mut connectivity = Vec::with_capacity(8 * n);
+        let mut offsets = Vec::with_capacity(n);
+        let mut types = Vec::with_capacity(n);
+        let mut hidden = 0usize;
+        for k in 0..cz {
+            for j in 0..cy {
+                for i in 0..cx {
+                    let c = i + cx * (j + cy * k);
+                    let v = [
+                        p(i, j, k),
+                        p(i + 1, j, k),
+                        p(i + 1, j + 1, k),
+                        p(i, j + 1, k),
+                        p(i, j, k + 1),
+                        p(i + 1, j, k + 1),
+                        p(i + 1, j + 1, k + 1),
+                        p(i, j + 1, k + 1),
+                    ];
+                    let skip = cell_ghost.as_ref().is_some_and(|g| g[c] & GHOST_CELL_SKIP != 0)
+                        || point_ghost.as_ref().is_some_and(|g| v.iter().any(|&q| g[q as usize] & GHOST_POINT_HIDDEN != 0));
+                    if skip {
+                        hidden += 1;
+                        types.push(0);
+                    } else {
+                        connectivity.extend_from_slice(&v);
+                        types.push(12);
+                    }
+                    offsets.push(connectivity.len());
+                }
+            }
+        }
+        let mut notes = vec![format!("structured grid {nx}x{ny}x{}: {n} cells as hexahedra", cz + 1)];
+        if hidden > 0 {
+            notes.push(format!("{hidden} cells hidden by {GHOST_ARRAY} (not drawn)"));
+        }
+        let keep = |f: Vec<RawField>| f.into_iter().filter(|f| f.name != GHOST_ARRAY).collect();
+        Ok(RawMesh {
+            points: self.points(),
+            connectivity,
+            offsets,
+            types,
+            point_fields: keep(point_fields),
+            cell_fields: keep(cell_fields),
+            notes,
+            file: file.into(),
+        })
+    }
+}
+
+/// A piece of a parallel grid as read: the grid and its point and cell fields.
+pub type GridPiece = (Grid, Vec<RawField>, Vec<RawField>);
+
+/// The pieces of a parallel grid (`.pvti`, `.pvtr`, `.pvts`) put together into one grid over the
+/// union of their extents, each point and cell at its index there (as VTK's parallel readers
+/// assemble them: points the pieces share are one point, pieces that overlap write the same
+/// values, and every cell has the id it has in the whole grid). Cells no piece covers are
+/// hidden. The fields are those of the first piece; the others must have them too.
+pub fn assemble(file: &str, pieces: Vec<GridPiece>) -> Result<GridPiece> {
+    let Some(first) = pieces.first() else { return Err(Error::parse(file, "Piece", "no pieces")) };
+    if pieces.len() == 1 {
+        return Ok(pieces.into_iter().next().expect("one piece"));
+    }
+    let mut w = first.0.extent;
+    for (g, _, _) in &pieces {
+        for a in 0..3 {
+            w[2 * a] = w[2 * a].min(g.extent[2 * a]);
+            w[2 * a + 1] = w[2 * a + 1].max(g.extent[2 * a + 1]);
+        }
+    }
+    let whole = Grid { extent: w, positions: first.0.positions.clone() };
+    let [nx, ny, nz] = whole.dims();
+    let (np, nc) = (whole.n_points(), whole.n_cells());
+    if nc > MAX_GRID_CELLS {
+        whole.check(file)?;
+    }
+    let [cx, cy, _] = [nx - 1, ny - 1, nz - 1];
+    let mut points = vec![[0.0f64; 3]; if matches!(whole.positions, Positions::Points(_)) { np } else { 0 }];
+    let mut coords: [Vec<f64>; 3] = [vec![0.0; nx], vec![0.0; ny], vec![0.0; nz]];
+    let new_fields = |f: &[RawField], n: usize| -> Vec<RawField> {
+        f.iter().map(|f| RawField { name: f.name.clone(), components: f.components, values: vec![0.0; n * f.components] }).collect()
+    };
+    let (mut pf, mut cf) = (new_fields(&first.1, np), new_fields(&first.2, nc));
+    let mut covered = vec![false; nc];
+    for (g, gp, gc) in &pieces {
+        g.check(file)?;
+        let [px, py, pz] = g.dims();
+        let o = [g.extent[0] - w[0], g.extent[2] - w[2], g.extent[4] - w[4]].map(|v| v as usize);
+        let wp = |i: usize, j: usize, k: usize| (o[0] + i) + nx * ((o[1] + j) + ny * (o[2] + k));
+        let wc = |i: usize, j: usize, k: usize| (o[0] + i) + cx * ((o[1] + j) + cy * (o[2] + k));
+        let copy = |dst: &mut [RawField], src: &[RawField], from: usize, to: usize| -> Result<()> {
+            for d in dst.iter_mut() {
+                let s = src.iter().find(|s| s.name == d.name && s.components == d.components).ok_or_else(|| {
+                    Error::parse(file, "Piece", format!("a piece lacks the array '{}' of the first", d.name))
+                })?;
+                let n = d.components;
+                d.values[to * n..(to + 1) * n].copy_from_slice(&s.values[from * n..(from + 1) * n]);
+            }
+            Ok(())
+        };
+        match &g.positions {
+            Positions::Rectilinear(c) => {
+                for (a, (dst, src)) in coords.iter_mut().zip(c).enumerate() {
+                    dst[o[a]..o[a] + src.len()].copy_from_slice(src);
+                }
+            }
+            Positions::Points(p) => {
+                for k in 0..pz {
+                    for j in 0..py {
+                        for i in 0..px {
+                            points[wp(i, j, k)] = p[i + px * (j + py * k)];
+                        }
+                    }
+                }
+            }
+            Positions::Image { .. } => {}
+        }
+        for k in 0..pz {
+            for j in 0..py {
+                for i in 0..px {
+                    copy(&mut pf, gp, i + px * (j + py * k), wp(i, j, k))?;
+                }
+            }
+        }
+        for k in 0..pz - 1 {
+            for j in 0..py - 1 {
+                for i in 0..px - 1 {
+                    let c = wc(i, j, k);
+                    copy(&mut cf, gc, i + (px - 1) * (j + (py - 1) * k), c)?;
+                    covered[c] = true;
+                }
+            }
+        }
+    }
+    let positions = match whole.positions {
+        Positions::Image { .. } => whole.positions,
+        Positions::Rectilinear(_) => Positions::Rectilinear(coords),
+        Positions::Points(_) => Positions::Points(points),
+    };
+    // Cells no piece covers are hidden (the ghost array, as VTK would mark them).
+    if covered.iter().any(|c| !c) {
+        let ghost = covered.iter().map(|&c| if c { 0.0 } else { 32.0 }).collect();
+        cf.retain(|f| f.name != GHOST_ARRAY);
+        cf.push(RawField { name: GHOST_ARRAY.into(), components: 1, values: ghost });
+    }
+    Ok((Grid { extent: w, positions }, pf, cf))
+}
+
+/// Six numbers of an `Extent`/`WholeExtent` attribute.
+pub fn parse_extent(text: &str) -> Option<[i64; 6]> {
+    let v: Vec<i64> = text.split_ascii_whitespace().map(|t| t.parse().ok()).collect::<Option<_>>()?;
+    v.try_into().ok()
+}
+
+/// `N` numbers of an attribute such as `Origin`, `Spacing` or `Direction`.
+pub fn parse_numbers<const N: usize>(text: &str) -> Option<[f64; N]> {
+    let v: Vec<f64> = text.split_ascii_whitespace().map(|t| t.parse().ok()).collect::<Option<_>>()?;
+    v.try_into().ok()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_image_becomes_hexahedra_in_vtk_order() {
+        let g = Grid {
+            extent: [1, 3, 0, 1, 0, 1],
+            positions: Positions::Image {
+                origin: [10.0, 0.0, 0.0],
+                spacing: [0.5, 2.0, 1.0],
+                direction: [0.0, -1.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0],
+            },
+        };
+        assert_eq!((g.dims(), g.n_points(), g.n_cells()), ([3, 2, 2], 12, 2));
+        let ghost = RawField { name: GHOST_ARRAY.into(), components: 1, values: vec![0.0, 32.0] };
+        let r = g.into_raw("t.vti", vec![], vec![ghost]).unwrap();
+        // Index (1, 0, 0) → origin + D·(0.5, 0, 0) = (10, 0.5, 0); (1, 1, 0) → (10 − 2, 0.5, 0).
+        assert_eq!(r.points[0], [10.0, 0.5, 0.0]);
+        assert_eq!(r.points[3], [8.0, 0.5, 0.0]);
+        assert_eq!(&r.connectivity[..8], &[0, 1, 4, 3, 6, 7, 10, 9]);
+        assert_eq!((r.types.clone(), r.offsets.clone()), (vec![12, 0], vec![8, 8]));
+        assert!(r.cell_fields.is_empty(), "the ghost array is not a field");
+        let flat = Grid { extent: [0, 3, 0, 3, 0, 0], positions: Positions::Points(vec![[0.0; 3]; 16]) };
+        assert!(flat.into_raw("f.vts", vec![], vec![]).unwrap_err().to_string().contains("no volume cells"));
+        let bad = Grid { extent: [0, 1, 0, 1, 0, 1], positions: Positions::Rectilinear([vec![0.0, 1.0], vec![0.0], vec![0.0, 1.0]]) };
+        assert!(bad.into_raw("b.vtr", vec![], vec![]).unwrap_err().to_string().contains("y coordinates"));
+        assert_eq!(parse_extent("0 4 0 3 -1 2"), Some([0, 4, 0, 3, -1, 2]));
+        assert_eq!(parse_numbers::<3>("1 2.5 -3e1"), Some([1.0, 2.5, -30.0]));
+        assert_eq!(parse_numbers::<3>("1 2"), None);
+    }
+}
