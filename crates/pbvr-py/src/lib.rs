@@ -293,6 +293,44 @@ impl Mesh {
         Mesh::build(py, raw)
     }
 
+    /// Mesh.from_image(array, spacing=(1, 1, 1), origin=(0, 0, 0), name="values")
+    ///
+    /// A mesh of the regular grid whose point values are the 3-D numpy `array`, indexed
+    /// `array[i, j, k]` as PyVista's `grid.point_data[...].reshape(grid.dimensions, order="F")`
+    /// (point (i, j, k) at `origin + (i, j, k) * spacing`): the cells those of the same grid
+    /// read from a `.vti` (pbvr_core::io::grid), so the pictures are that file's.
+    #[staticmethod]
+    #[pyo3(signature = (array, spacing=(1.0, 1.0, 1.0), origin=(0.0, 0.0, 0.0), name="values"))]
+    fn from_image(
+        py: Python<'_>,
+        array: &Bound<'_, PyAny>,
+        spacing: (f64, f64, f64),
+        origin: (f64, f64, f64),
+        name: &str,
+    ) -> PyResult<Mesh> {
+        let np = py.import("numpy")?;
+        let a = np.call_method1("asarray", (array,))?;
+        let shape: Vec<usize> = a.getattr("shape")?.extract()?;
+        let [nx, ny, nz] = <[usize; 3]>::try_from(shape.as_slice())
+            .map_err(|_| array_err(format!("from_image needs a 3-D array, got shape {shape:?}")))?;
+        let flat = a.call_method1("ravel", ("F",))?.call_method1("astype", ("float64",))?;
+        let flat = np.call_method1("ascontiguousarray", (flat,))?;
+        let (f, dt) = checked(&flat, "array", &["float64"], &[None])?;
+        let values = to_f64(py, &f, &dt)?;
+        let ext = |n: usize| (n as i64 - 1).max(0);
+        let grid = pbvr_core::io::grid::Grid {
+            extent: [0, ext(nx), 0, ext(ny), 0, ext(nz)],
+            positions: pbvr_core::io::grid::Positions::Image {
+                origin: [origin.0, origin.1, origin.2],
+                spacing: [spacing.0, spacing.1, spacing.2],
+                direction: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
+            },
+        };
+        let field = FieldArray { name: name.to_string(), components: 1, values };
+        let raw = grid.into_raw("(image)", vec![field], Vec::new()).map_err(err)?;
+        Mesh::build(py, raw)
+    }
+
     /// What the load did, as a dict (format, cells_in by VTK type name, skipped_cells,
     /// inverted_fixed, degenerate_dropped, notes, load_seconds, series).
     #[getter]

@@ -125,3 +125,30 @@ def test_polydata_is_refused_with_what_pbvr_renders(tmp_path):
     pv.Sphere().save(tmp_path / "s.vtp")
     with pytest.raises(pbvr.Error, match="is a surface.*pbvr renders volumes"):
         pbvr.read(tmp_path / "s.vtp")
+
+
+def test_numpy_images_and_pyvista_grids_are_the_files(tmp_path):
+    g = image()
+    g.save(tmp_path / "g.vti")
+    from_file = pbvr.read(tmp_path / "g.vti")
+    values = g.point_data["f"].reshape(g.dimensions, order="F")
+    m = pbvr.Mesh.from_image(values, spacing=g.spacing, origin=g.origin, name="f")
+    np.testing.assert_allclose(m.points, from_file.points, rtol=0, atol=1e-6)
+    np.testing.assert_array_equal(m.tetrahedra, from_file.tetrahedra)
+    args = dict(field="f", size=(64, 48), particles=200000)
+    want = pbvr.render(from_file, **args).array
+    np.testing.assert_array_equal(pbvr.render(m, **args).array, want)
+    np.testing.assert_array_equal(pbvr.render(pbvr.from_pyvista(g), **args).array, want)
+    with pytest.raises(pbvr.ArrayError, match="3-D array"):
+        pbvr.Mesh.from_image(np.zeros((4, 4)))
+    # A uint8 label volume.
+    labels = (values > values.mean()).astype(np.uint8) * 200
+    lab = pbvr.Mesh.from_image(labels, name="labels")
+    assert (lab.field("labels").min(), lab.field("labels").max()) == (0, 200)
+    # PyVista's ghost array hides cells there too.
+    ghost = np.zeros(g.n_cells, dtype=np.uint8)
+    ghost[::2] = 32
+    g.cell_data["vtkGhostType"] = ghost
+    h = pbvr.from_pyvista(g)
+    assert h.n_tetrahedra == 6 * (g.n_cells - len(ghost[::2]))
+    assert "vtkGhostType" not in h.fields

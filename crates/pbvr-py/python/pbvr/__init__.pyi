@@ -52,6 +52,14 @@ class Mesh:
     ) -> None:
         """points (n, 3) float32/float64, tetrahedra (m, 4) int32/int64, fields (n,) or (n, k)."""
     @staticmethod
+    def from_image(
+        array: npt.ArrayLike,
+        spacing: Tuple[float, float, float] = (1.0, 1.0, 1.0),
+        origin: Tuple[float, float, float] = (0.0, 0.0, 0.0),
+        name: str = "values",
+    ) -> "Mesh":
+        """A regular grid's mesh from its 3-D point values array[i, j, k] (the cells of a .vti)."""
+    @staticmethod
     def from_cells(
         points: npt.NDArray[np.floating[Any]],
         connectivity: npt.NDArray[np.integer[Any]],

@@ -72,7 +72,8 @@ def _fields(data):
 
 
 def from_pyvista(grid):
-    """A :class:`pbvr.Mesh` from a PyVista dataset (any; cast to an UnstructuredGrid).
+    """A :class:`pbvr.Mesh` from a PyVista dataset (any; image data, rectilinear and structured
+    grids too: cast to an UnstructuredGrid, their cells those of the same grid read from file).
 
     Points, cells (VTK connectivity/offsets/types), point and cell data are passed as
     they are; mixed cells are split into tetrahedra as the file readers do, non-volume
@@ -89,13 +90,22 @@ def from_pyvista(grid):
     pts = np.ascontiguousarray(grid.points)
     if pts.dtype not in (np.float32, np.float64):
         pts = pts.astype(np.float64)
+    types = np.array(grid.celltypes, dtype=np.uint8)
+    cell_data = _fields(grid.cell_data)
+    # Cells VTK hides or duplicates (vtkGhostType HIDDENCELL, DUPLICATECELL) draw nothing, as
+    # the file readers treat them; the ghost array is not a field.
+    ghost = cell_data.pop("vtkGhostType", None)
+    if ghost is not None:
+        types[(np.asarray(ghost).astype(np.uint8) & (1 | 32)) != 0] = 0
+    point_data = _fields(grid.point_data)
+    point_data.pop("vtkGhostType", None)
     return Mesh.from_cells(
         pts,
         np.ascontiguousarray(grid.cell_connectivity),
         np.ascontiguousarray(grid.cell_offsets if hasattr(grid, "cell_offsets") else grid.offset),
-        np.ascontiguousarray(grid.celltypes, dtype=np.uint8),
-        point_data=_fields(grid.point_data),
-        cell_data=_fields(grid.cell_data),
+        types,
+        point_data=point_data,
+        cell_data=cell_data,
     )
 
 
