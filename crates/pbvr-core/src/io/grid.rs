@@ -196,7 +196,9 @@ impl Grid {
                         p(i, j + 1, k + 1),
                     ];
                     let skip = cell_ghost.as_ref().is_some_and(|g| g[c] & GHOST_CELL_SKIP != 0)
-                        || point_ghost.as_ref().is_some_and(|g| v.iter().any(|&q| g[q as usize] & GHOST_POINT_HIDDEN != 0));
+                        || point_ghost
+                            .as_ref()
+                            .is_some_and(|g| v.iter().any(|&q| g[q as usize] & GHOST_POINT_HIDDEN != 0));
                     if skip {
                         hidden += 1;
                         types.push(0);
@@ -256,7 +258,9 @@ pub fn assemble(file: &str, pieces: Vec<GridPiece>) -> Result<GridPiece> {
     let mut points = vec![[0.0f64; 3]; if matches!(whole.positions, Positions::Points(_)) { np } else { 0 }];
     let mut coords: [Vec<f64>; 3] = [vec![0.0; nx], vec![0.0; ny], vec![0.0; nz]];
     let new_fields = |f: &[RawField], n: usize| -> Vec<RawField> {
-        f.iter().map(|f| RawField { name: f.name.clone(), components: f.components, values: vec![0.0; n * f.components] }).collect()
+        f.iter()
+            .map(|f| RawField { name: f.name.clone(), components: f.components, values: vec![0.0; n * f.components] })
+            .collect()
     };
     let (mut pf, mut cf) = (new_fields(&first.1, np), new_fields(&first.2, nc));
     let mut covered = vec![false; nc];
@@ -361,7 +365,10 @@ mod tests {
         assert!(r.cell_fields.is_empty(), "the ghost array is not a field");
         let flat = Grid { extent: [0, 3, 0, 3, 0, 0], positions: Positions::Points(vec![[0.0; 3]; 16]) };
         assert!(flat.into_raw("f.vts", vec![], vec![]).unwrap_err().to_string().contains("no volume cells"));
-        let bad = Grid { extent: [0, 1, 0, 1, 0, 1], positions: Positions::Rectilinear([vec![0.0, 1.0], vec![0.0], vec![0.0, 1.0]]) };
+        let bad = Grid {
+            extent: [0, 1, 0, 1, 0, 1],
+            positions: Positions::Rectilinear([vec![0.0, 1.0], vec![0.0], vec![0.0, 1.0]]),
+        };
         assert!(bad.into_raw("b.vtr", vec![], vec![]).unwrap_err().to_string().contains("y coordinates"));
         assert_eq!(parse_extent("0 4 0 3 -1 2"), Some([0, 4, 0, 3, -1, 2]));
         assert_eq!(parse_numbers::<3>("1 2.5 -3e1"), Some([1.0, 2.5, -30.0]));

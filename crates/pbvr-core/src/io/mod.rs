@@ -83,7 +83,9 @@ pub fn detect(path: &Path, head: &[u8]) -> Option<Format> {
         if memchr::memmem::find(tag, b"\"Collection\"").is_some() {
             return Some(Format::Pvd);
         }
-        for parallel in [&b"\"PUnstructuredGrid\""[..], b"\"PImageData\"", b"\"PRectilinearGrid\"", b"\"PStructuredGrid\""] {
+        for parallel in
+            [&b"\"PUnstructuredGrid\""[..], b"\"PImageData\"", b"\"PRectilinearGrid\"", b"\"PStructuredGrid\""]
+        {
             if memchr::memmem::find(tag, parallel).is_some() {
                 return Some(Format::Pvtu);
             }
@@ -99,6 +101,25 @@ pub fn detect(path: &Path, head: &[u8]) -> Option<Format> {
         "msh" => Some(Format::Gmsh),
         _ => None,
     }
+}
+
+/// The report's format name of a VTK XML file: by its dataset type (`VTI`, `PVTR`, …), else
+/// `default`.
+fn xml_format(bytes: &[u8], default: &str) -> String {
+    let head = &bytes[..bytes.len().min(4096)];
+    for (kind, name) in [
+        ("\"ImageData\"", "VTI"),
+        ("\"RectilinearGrid\"", "VTR"),
+        ("\"StructuredGrid\"", "VTS"),
+        ("\"PImageData\"", "PVTI"),
+        ("\"PRectilinearGrid\"", "PVTR"),
+        ("\"PStructuredGrid\"", "PVTS"),
+    ] {
+        if memchr::memmem::find(head, kind.as_bytes()).is_some() {
+            return name.into();
+        }
+    }
+    default.into()
 }
 
 /// Builds a mesh from arrays a program already holds (points, cells with VTK type codes, point
@@ -239,8 +260,8 @@ pub fn load_bytes_with(path: &Path, bytes: &[u8], progress: &dyn Fn(f64), linked
             l.report.format = f;
             return Ok(l);
         }
-        Format::Vtu => (vtu::read_vtu_bytes(&file, bytes, progress)?, "VTU".to_string(), None),
-        Format::Pvtu => (vtu::read_pvtu(path, bytes, progress, linked)?, "PVTU".to_string(), None),
+        Format::Vtu => (vtu::read_vtu_bytes(&file, bytes, progress)?, xml_format(bytes, "VTU"), None),
+        Format::Pvtu => (vtu::read_pvtu(path, bytes, progress, linked)?, xml_format(bytes, "PVTU"), None),
         Format::Gmsh => {
             let (r, f) = gmsh::read(&file, bytes)?;
             (r, f, None)

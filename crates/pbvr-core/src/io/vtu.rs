@@ -656,11 +656,12 @@ fn read_grid_piece(ctx: &Ctx, p: &Piece) -> Result<super::grid::GridPiece> {
     let file = ctx.file;
     let doc = ctx.doc;
     let g = |k: &str| doc.grid.iter().find(|(n, _)| n == k).map(|(_, v)| v.as_str());
-    let ext_text = p.extent.as_deref().or(g("WholeExtent")).ok_or_else(|| {
-        Error::parse(file, "Piece", "missing Extent (and no WholeExtent on the dataset)".to_string())
-    })?;
-    let extent =
-        parse_extent(ext_text).ok_or_else(|| Error::parse(file, "Extent", format!("not six integers: \"{ext_text}\"")))?;
+    let ext_text =
+        p.extent.as_deref().or(g("WholeExtent")).ok_or_else(|| {
+            Error::parse(file, "Piece", "missing Extent (and no WholeExtent on the dataset)".to_string())
+        })?;
+    let extent = parse_extent(ext_text)
+        .ok_or_else(|| Error::parse(file, "Extent", format!("not six integers: \"{ext_text}\"")))?;
     let dims = [0, 1, 2].map(|a| (extent[2 * a + 1] - extent[2 * a] + 1).max(0) as usize);
     let n_points: usize = dims.iter().product();
     let n_cells: usize = dims.iter().map(|&n| n.saturating_sub(1)).product();
@@ -671,16 +672,16 @@ fn read_grid_piece(ctx: &Ctx, p: &Piece) -> Result<super::grid::GridPiece> {
     let num3 = |k: &str, default: [f64; 3]| -> Result<[f64; 3]> {
         match g(k) {
             None => Ok(default),
-            Some(t) => parse_numbers::<3>(t).ok_or_else(|| Error::parse(file, "ImageData", format!("{k}=\"{t}\" is not 3 numbers"))),
+            Some(t) => parse_numbers::<3>(t)
+                .ok_or_else(|| Error::parse(file, "ImageData", format!("{k}=\"{t}\" is not 3 numbers"))),
         }
     };
     let positions = match doc.kind.as_str() {
         "ImageData" => {
             let direction = match g("Direction") {
                 None => [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
-                Some(t) => parse_numbers::<9>(t).ok_or_else(|| {
-                    Error::parse(file, "ImageData", format!("Direction=\"{t}\" is not 9 numbers"))
-                })?,
+                Some(t) => parse_numbers::<9>(t)
+                    .ok_or_else(|| Error::parse(file, "ImageData", format!("Direction=\"{t}\" is not 9 numbers")))?,
             };
             Positions::Image { origin: num3("Origin", [0.0; 3])?, spacing: num3("Spacing", [1.0; 3])?, direction }
         }
@@ -692,8 +693,7 @@ fn read_grid_piece(ctx: &Ctx, p: &Piece) -> Result<super::grid::GridPiece> {
                     format!("{} coordinate arrays, expected 3 (x, y, z)", p.coords.len()),
                 ));
             }
-            let c: Vec<Vec<f64>> =
-                p.coords.iter().zip(dims).map(|(m, n)| ctx.floats(m, n)).collect::<Result<_>>()?;
+            let c: Vec<Vec<f64>> = p.coords.iter().zip(dims).map(|(m, n)| ctx.floats(m, n)).collect::<Result<_>>()?;
             Positions::Rectilinear([c[0].clone(), c[1].clone(), c[2].clone()])
         }
         _ => {
@@ -702,7 +702,11 @@ fn read_grid_piece(ctx: &Ctx, p: &Piece) -> Result<super::grid::GridPiece> {
                 .as_ref()
                 .ok_or_else(|| Error::parse(file, "Points", "missing array: no Points DataArray"))?;
             if pts.components != 3 {
-                return Err(Error::parse(file, "Points", format!("Points has {} components, expected 3", pts.components)));
+                return Err(Error::parse(
+                    file,
+                    "Points",
+                    format!("Points has {} components, expected 3", pts.components),
+                ));
             }
             let xyz = ctx.floats(pts, n_points)?;
             Positions::Points(xyz.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect())
