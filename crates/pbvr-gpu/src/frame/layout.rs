@@ -85,13 +85,13 @@ pub(super) struct Binds {
     pub(super) next: wgpu::BindGroup,
     pub(super) plan: Vec<wgpu::BindGroup>,
     pub(super) split_args: Vec<wgpu::BindGroup>,
-    pub(super) split: Vec<wgpu::BindGroup>,
+    pub(super) split: Vec<Bound>,
     pub(super) count: Vec<wgpu::BindGroup>,
     pub(super) scan: Vec<ScanBinding>,
     /// Per band, per group.
-    pub(super) splat: Vec<Vec<wgpu::BindGroup>>,
-    pub(super) resolve: Vec<wgpu::BindGroup>,
-    pub(super) again: Vec<wgpu::BindGroup>,
+    pub(super) splat: Vec<Vec<Bound>>,
+    pub(super) resolve: Vec<Bound>,
+    pub(super) again: Vec<Bound>,
     pub(super) present: wgpu::BindGroup,
 }
 
@@ -270,7 +270,7 @@ impl GpuBackend {
                     .split_args
                     .bind(d, &[(1, gp(gi)), (8, counters.clone()), (9, slice(buf("indirect"), g.indirect, 32))]),
             );
-            b.split.push(self.split.split.bind(
+            b.split.push(self.split.split.bind_shadable(
                 d,
                 &[
                     (0, fp.clone()),
@@ -318,7 +318,7 @@ impl GpuBackend {
                     .iter()
                     .enumerate()
                     .map(|(gi, g)| {
-                        splat.bind(
+                        splat.bind_shadable(
                             d,
                             &[
                                 (0, fp.clone()),
@@ -338,7 +338,7 @@ impl GpuBackend {
                     .collect(),
             );
             let rb = |k: &Kernel| {
-                k.bind(
+                k.bind_shadable(
                     d,
                     &[
                         (0, fp.clone()),

@@ -403,6 +403,8 @@ impl GpuBackend {
     /// and resolve), into the running picture.
     fn encode(&mut self, enc: &mut wgpu::CommandEncoder, lay: &Layout, draw: &Draw, pixels: u64, restore: bool) {
         let max_dim = self.gpu.caps.max_workgroups_per_dim;
+        // The shading variants of the splat, split and resolve when the scalars carry gradients.
+        let shaded = self.resident.grad_off != 0;
         let pool = &self.pool;
         let buf = |n: &'static str| pool_ref(pool, n);
         let b = self.binds.as_ref().expect("ensure() made the bind groups");
@@ -439,7 +441,7 @@ impl GpuBackend {
                 self.plan.split_args.dispatch(p, &b.split_args[gi], 1, max_dim);
             }
             for (gi, g) in lay.groups.iter().enumerate() {
-                self.split.split.dispatch_indirect(p, &b.split[gi], buf("indirect"), g.indirect + 16);
+                self.split.split.dispatch_indirect_as(p, &b.split[gi], buf("indirect"), g.indirect + 16, shaded);
             }
         });
         let n = draw.ensembles.len();
@@ -462,12 +464,14 @@ impl GpuBackend {
             for band in 0..lay.bands {
                 pass(enc, PassKind::Splat, "splat", &mut |p| {
                     for (gi, g) in lay.groups.iter().enumerate() {
-                        splat.dispatch_indirect(p, &b.splat[band as usize][gi], buf("indirect"), g.indirect);
+                        let bg = &b.splat[band as usize][gi];
+                        splat.dispatch_indirect_as(p, bg, buf("indirect"), g.indirect, shaded);
                     }
                 });
                 let rows = lay.band(band, lay.key.height, lay.key.level).rows;
                 pass(enc, PassKind::Resolve, "resolve", &mut |p| {
-                    self.resolve.resolve.dispatch(p, &b.resolve[band as usize], (pw * rows).div_ceil(64), max_dim);
+                    let groups = (pw * rows).div_ceil(64);
+                    self.resolve.resolve.dispatch_as(p, &b.resolve[band as usize], groups, max_dim, shaded);
                     if band + 1 == lay.bands && k + 1 < n {
                         self.project.next.dispatch(p, &b.next, 1, max_dim);
                     }
@@ -746,11 +750,12 @@ impl GpuBackend {
         {
             let b = self.binds.as_ref().expect("made by ensure");
             let mut p = enc.begin_compute_pass(&Default::default());
-            self.resolve.again.dispatch(
+            self.resolve.again.dispatch_as(
                 &mut p,
                 &b.again[0],
                 (pixels as u32).div_ceil(64),
                 self.gpu.caps.max_workgroups_per_dim,
+                self.resident.grad_off != 0,
             );
         }
         let done = match out {

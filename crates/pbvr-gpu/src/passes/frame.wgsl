@@ -58,6 +58,11 @@ struct FrameParams {
     eye_dy: vec4<f32>,
 }
 
+// Whether this pipeline shades (frame/mod.rs picks the variant per frame): off, the shading
+// code is constant-folded away, so unshaded frames pay nothing for it (llvmpipe runs both sides
+// of a branch under masks: a uniform `fp.grad_off` test alone cost the resolve 2.5x).
+override SHADED: bool = false;
+
 // vec4s per piece in the plan buffer: its 4 homogeneous vertices, its vertex scalars, its
 // vertex colour values and its vertex gradients (x, y, z components; frame/mod.rs: GEOM_BYTES).
 const PIECE_VEC4S: u32 = 9u;

@@ -276,12 +276,116 @@ const _: () = assert!(std::mem::size_of::<FrameParams>() as u64 <= FRAME_SLOTS *
 /// One entry point of a pass: its pipeline, bind groups made against it, dispatches.
 pub struct Kernel {
     pipeline: wgpu::ComputePipeline,
+    /// The shading variant (`override SHADED = true`, frame.wgsl), made on first use.
+    shaded: Option<Shaded>,
+}
+
+/// What a kernel's shading variant is made from, and the variant once made.
+struct Shaded {
+    device: wgpu::Device,
+    module: wgpu::ShaderModule,
+    entry: String,
+    pipeline: std::cell::OnceCell<wgpu::ComputePipeline>,
 }
 
 impl Kernel {
     /// The entry point `entry` of `module`.
     pub(crate) fn new(device: &wgpu::Device, module: &wgpu::ShaderModule, entry: &str) -> Kernel {
-        Kernel { pipeline: pipeline(device, module, entry) }
+        Kernel { pipeline: pipeline(device, module, entry), shaded: None }
+    }
+
+    /// [`Kernel::new`] for a frame module with shading code: the plain pipeline now (the
+    /// shading code constant-folded away), the shading one (`SHADED` true) when a shaded frame
+    /// first asks for it (bind with [`Kernel::bind_shadable`]).
+    pub(crate) fn shadable(device: &wgpu::Device, module: &wgpu::ShaderModule, entry: &str) -> Kernel {
+        let shaded = Shaded {
+            device: device.clone(),
+            module: module.clone(),
+            entry: entry.to_string(),
+            pipeline: std::cell::OnceCell::new(),
+        };
+        Kernel { pipeline: pipeline(device, module, entry), shaded: Some(shaded) }
+    }
+
+    /// The pipeline of the variant asked for (the plain one when the kernel has no shading).
+    fn variant(&self, shaded: bool) -> &wgpu::ComputePipeline {
+        match (&self.shaded, shaded) {
+            (Some(v), true) => v.pipeline.get_or_init(|| {
+                v.device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+                    label: Some(&v.entry),
+                    layout: None,
+                    module: &v.module,
+                    entry_point: Some(&v.entry),
+                    compilation_options: wgpu::PipelineCompilationOptions {
+                        constants: &[("SHADED", 1.0)],
+                        ..Default::default()
+                    },
+                    cache: None,
+                })
+            }),
+            _ => &self.pipeline,
+        }
+    }
+
+    /// A bind group of (binding, buffer slice) pairs for both variants of a shadable kernel:
+    /// the plain one's now, the shading one's (an auto-derived layout belongs to its own
+    /// pipeline) when a shaded frame first dispatches with it.
+    pub fn bind_shadable(&self, device: &wgpu::Device, entries: &[(u32, wgpu::BufferBinding<'_>)]) -> Bound {
+        Bound {
+            plain: self.bind(device, entries),
+            shaded: std::cell::OnceCell::new(),
+            entries: entries.iter().map(|(b, r)| (*b, r.buffer.clone(), r.offset, r.size)).collect(),
+        }
+    }
+
+    /// The bind group of `b` for the variant asked for.
+    fn group<'a>(&'a self, b: &'a Bound, shaded: bool) -> &'a wgpu::BindGroup {
+        match (&self.shaded, shaded) {
+            (Some(v), true) => b.shaded.get_or_init(|| {
+                let e: Vec<(u32, wgpu::BindingResource)> = b
+                    .entries
+                    .iter()
+                    .map(|(i, buf, offset, size)| {
+                        let r = wgpu::BufferBinding { buffer: buf, offset: *offset, size: *size };
+                        (*i, wgpu::BindingResource::Buffer(r))
+                    })
+                    .collect();
+                bind(&v.device, self.variant(true), &e)
+            }),
+            _ => &b.plain,
+        }
+    }
+
+    /// [`Kernel::dispatch`] of a shadable kernel, with its shading variant when `shaded`.
+    pub fn dispatch_as(
+        &self,
+        pass: &mut wgpu::ComputePass<'_>,
+        group: &Bound,
+        groups: u32,
+        max_dim: u32,
+        shaded: bool,
+    ) {
+        let (x, y) = grid(groups, max_dim);
+        if x == 0 {
+            return;
+        }
+        pass.set_pipeline(self.variant(shaded));
+        pass.set_bind_group(0, self.group(group, shaded), &[]);
+        pass.dispatch_workgroups(x, y, 1);
+    }
+
+    /// [`Kernel::dispatch_indirect`] of a shadable kernel, with its shading variant when `shaded`.
+    pub fn dispatch_indirect_as(
+        &self,
+        pass: &mut wgpu::ComputePass<'_>,
+        group: &Bound,
+        indirect: &wgpu::Buffer,
+        offset: u64,
+        shaded: bool,
+    ) {
+        pass.set_pipeline(self.variant(shaded));
+        pass.set_bind_group(0, self.group(group, shaded), &[]);
+        pass.dispatch_workgroups_indirect(indirect, offset);
     }
 
     /// A bind group of (binding, buffer slice) pairs.
@@ -333,6 +437,14 @@ impl Kernel {
         pass.set_bind_group(0, group, &[]);
         pass.dispatch_workgroups_indirect(indirect, offset);
     }
+}
+
+/// A shadable kernel's bind group: the plain variant's, and the shading variant's once made
+/// from the same buffers ([`Kernel::bind_shadable`]).
+pub struct Bound {
+    plain: wgpu::BindGroup,
+    shaded: std::cell::OnceCell<wgpu::BindGroup>,
+    entries: Vec<(u32, wgpu::Buffer, u64, Option<wgpu::BufferSize>)>,
 }
 
 /// The parts of a resident-frame pass shader: `frame.wgsl`, `counters.wgsl`, then `rest`.

@@ -20,8 +20,8 @@ impl ResolvePass {
     pub fn new(device: &wgpu::Device, params: ParamSpace) -> ResolvePass {
         let m = frame_module(device, params, "resolve", &frame_parts(&[include_str!("resolve.wgsl")]));
         ResolvePass {
-            resolve: Kernel::new(device, &m, "resolve_main"),
-            again: Kernel::new(device, &m, "resolve_again_main"),
+            resolve: Kernel::shadable(device, &m, "resolve_main"),
+            again: Kernel::shadable(device, &m, "resolve_again_main"),
         }
     }
 }

@@ -41,7 +41,7 @@ fn color_eval(s: f32) -> vec3<f32> {
 // colour is the table's entry at the particle's index lit by its normal (frame.wgsl: lit).
 fn key_at(x: u32, y: u32, k: u32) -> Key {
     let i = (y * fp.width + x) * fp.layers + k;
-    let shaded = fp.grad_off != 0u;
+    let shaded = SHADED && fp.grad_off != 0u;
     if (fp.key32 == 0u) {
         let lo = sub[2u * i];
         let hi = sub[2u * i + 1u];
@@ -82,7 +82,7 @@ fn clear_slots(x: u32, y: u32) {
     for (var k = 0u; k < fp.layers * w; k++) {
         sub[i + k] = 0u;
     }
-    if (fp.key32 == 1u && fp.grad_off != 0u) {
+    if (SHADED && fp.key32 == 1u && fp.grad_off != 0u) {
         let n = (bp.y1 - bp.y0) * fp.width;
         let j = y * fp.width + x;
         sub[n + 2u * j] = 0u;

@@ -41,9 +41,9 @@ impl SplatPass {
         };
         let m = frame_module(device, params, "splat", &one);
         SplatPass {
-            one: Kernel::new(device, &m, "splat_main"),
+            one: Kernel::shadable(device, &m, "splat_main"),
             layered: layered
-                .map(|p| Kernel::new(device, &frame_module(device, params, "splat layers", &p), "splat_main")),
+                .map(|p| Kernel::shadable(device, &frame_module(device, params, "splat layers", &p), "splat_main")),
         }
     }
 }

@@ -127,7 +127,7 @@ fn splat_main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nw
         var gr = Grad(vec4<f32>(0.0), vec4<f32>(0.0), vec4<f32>(0.0));
         // Values per point or cell (frame.wgsl: scal_stride, colored, grad_off).
         let st = fp.scal_stride;
-        let go = fp.grad_off;
+        let go = select(0u, fp.grad_off, SHADED);
         if ((a.x & PIECE) != 0u) {
             let g = geom + PIECE_VEC4S * (a.x & ~PIECE);
             t = vec4<u32>(g, g + 1u, g + 2u, g + 3u) | vec4<u32>(PIECE);

@@ -11,13 +11,13 @@ fn store(i: u32, z: f32, s: f32, w: u32) {
     let d = depths(fp.z_near);
     let q = quantise(d.lo, d.scale, z);
     var idx = table_nearest(fp.c_lo, fp.c_scale, s);
-    if (fp.grad_off != 0u) {
+    if (SHADED && fp.grad_off != 0u) {
         idx = w >> NORMAL_BITS;
     }
     let inv = ~pack32(q, idx);
     if (inv > atomicLoad(&sub[i])) {
         atomicMax(&sub[i], inv);
-        if (fp.grad_off != 0u) {
+        if (SHADED && fp.grad_off != 0u) {
             let n = (bp.y1 - bp.y0) * fp.width;
             atomicMax(&sub[n + 2u * i], ~pack32(q, w & 0x3ffu));
             atomicMax(&sub[n + 2u * i + 1u], ~pack32(q, (w >> 10u) & 0x3ffu));

@@ -18,6 +18,6 @@ impl SplitPass {
     /// Compiles the pass.
     pub fn new(device: &wgpu::Device, params: ParamSpace) -> SplitPass {
         let m = frame_module(device, params, "split", &frame_parts(&[CLIP_WGSL, include_str!("split.wgsl")]));
-        SplitPass { split: Kernel::new(device, &m, "split_main") }
+        SplitPass { split: Kernel::shadable(device, &m, "split_main") }
     }
 }

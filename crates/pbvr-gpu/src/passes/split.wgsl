@@ -59,7 +59,7 @@ fn split_main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nw
     // colour value after each scalar: fp.colored 1).
     let st = fp.scal_stride;
     let co = fp.colored;
-    let go = fp.grad_off;
+    let go = select(0u, fp.grad_off, SHADED);
     var cs = vec4<f32>(scal[st * (c - gp.c0)]);
     var cc = vec4<f32>(scal[st * (c - gp.c0) + co]);
     // Shaded: the cell's gradient at its vertices, component by component (cells hold theirs at
