@@ -6,10 +6,10 @@ and physical mode and with the ray caster; blanked cells draw nothing; parallel 
 
 import numpy as np
 import pytest
+import pyvista as pv  # scripts/test.sh installs it: a missing PyVista fails, never skips
+from vtkmodules import vtkImagingCore, vtkIOParallelXML
 
 import pbvr
-
-pv = pytest.importorskip("pyvista")
 
 
 def field(points):
@@ -97,8 +97,8 @@ def test_blanked_cells_draw_nothing(tmp_path):
 def test_parallel_image_data_loads_its_pieces(tmp_path):
     """VTK's wavelet source streamed into 4 pieces of sub-extents: assembled by their extents, the
     grid VTK's own reader gives, and the single-file picture."""
-    io = pytest.importorskip("vtkmodules.vtkIOParallelXML")
-    src = pytest.importorskip("vtkmodules.vtkImagingCore").vtkRTAnalyticSource()
+    io = vtkIOParallelXML
+    src = vtkImagingCore.vtkRTAnalyticSource()
     src.SetWholeExtent(0, 12, 0, 10, 0, 8)
     w = io.vtkXMLPImageDataWriter()
     w.SetInputConnection(src.GetOutputPort())
