@@ -152,3 +152,19 @@ def test_numpy_images_and_pyvista_grids_are_the_files(tmp_path):
     h = pbvr.from_pyvista(g)
     assert h.n_tetrahedra == 6 * (g.n_cells - len(ghost[::2]))
     assert "vtkGhostType" not in h.fields
+
+
+@pytest.mark.parametrize("ext,make", CASES)
+@pytest.mark.parametrize("binary", [True, False])
+def test_legacy_structured_datasets_are_their_xml_files(tmp_path, ext, make, binary):
+    """STRUCTURED_POINTS, RECTILINEAR_GRID and STRUCTURED_GRID (ASCII and BINARY, written by
+    PyVista's legacy writer) load as the XML file of the same grid does."""
+    g = make()
+    g.save(tmp_path / f"g.{ext}")
+    g.save(tmp_path / "g.vtk", binary=binary)
+    a, b = pbvr.read(tmp_path / "g.vtk"), pbvr.read(tmp_path / f"g.{ext}")
+    assert "legacy VTK" in a.report["format"], a.report
+    np.testing.assert_allclose(a.points, b.points, rtol=1e-6, atol=1e-6)
+    np.testing.assert_array_equal(a.tetrahedra, b.tetrahedra)
+    for f in ["f", "c"]:
+        np.testing.assert_allclose(a.field(f), b.field(f), rtol=1e-6, atol=1e-6, err_msg=f)

@@ -533,6 +533,160 @@ enum Target {
 
 /// Reads a legacy VTK file into [`Checked`] arrays (indices in range, coordinates finite and
 /// within f32, point data converted with its ranges) and a format description.
+/// What a legacy file holds: an unstructured grid checked while decoded, or a structured
+/// grid's cells (`io::grid`) for the general assembly.
+pub enum Legacy {
+    /// `DATASET UNSTRUCTURED_GRID`.
+    Unstructured(Checked),
+    /// `STRUCTURED_POINTS`, `RECTILINEAR_GRID` or `STRUCTURED_GRID`.
+    Grid(super::raw::RawMesh),
+}
+
+/// Reads a legacy file (either kind), with its format name.
+pub fn read_any(file: &str, bytes: &[u8]) -> Result<(Legacy, String)> {
+    match read(file, bytes) {
+        Err(Error::Parse { message, .. }) if message.starts_with(GRID_MARK) => {
+            let (raw, f) = read_grid(file, bytes)?;
+            Ok((Legacy::Grid(raw), f))
+        }
+        r => r.map(|(c, f)| (Legacy::Unstructured(c), f)),
+    }
+}
+
+/// The start of [`read`]'s refusal of a structured dataset (which [`read_any`] reads instead).
+const GRID_MARK: &str = "structured dataset";
+
+/// The structured datasets: `DIMENSIONS` and `ORIGIN`/`SPACING` (or `ASPECT_RATIO`),
+/// `X_COORDINATES`/`Y_COORDINATES`/`Z_COORDINATES`, or `POINTS`; then `POINT_DATA`/`CELL_DATA`
+/// with `SCALARS` (and `LOOKUP_TABLE`), `VECTORS`, `NORMALS`, `TENSORS` and `FIELD` arrays.
+fn read_grid(file: &str, bytes: &[u8]) -> Result<(super::raw::RawMesh, String)> {
+    use super::grid::{Grid, Positions};
+    let mut c = Cur { b: bytes, pos: 0, file, binary: false };
+    let magic = String::from_utf8_lossy(c.line().unwrap_or_default()).trim().to_string();
+    let version = magic.strip_prefix("# vtk DataFile Version").map(|v| v.trim().to_string()).unwrap_or_default();
+    let rest = &bytes[c.pos.min(bytes.len())..];
+    c.pos += memchr::memchr(b'\n', rest).map(|e| e + 1).unwrap_or(rest.len());
+    c.binary = words(c.line().unwrap_or_default()).first().is_some_and(|e| e.eq_ignore_ascii_case("BINARY"));
+    let kind = words(c.line().unwrap_or_default()).get(1).map(|k| k.to_ascii_uppercase()).unwrap_or_default();
+    let ty_of =
+        |c: &Cur, sec: &str, s: &str| Ty::from_legacy(s).ok_or_else(|| c.err(sec, format!("unknown data type '{s}'")));
+    let count = |c: &Cur, sec: &str, s: Option<&String>| -> Result<usize> {
+        s.and_then(|s| s.parse::<usize>().ok()).ok_or_else(|| c.err(sec, format!("bad count {s:?}")))
+    };
+    let nums3 = |c: &Cur, sec: &str, w: &[String]| -> Result<[f64; 3]> {
+        let v: Option<Vec<f64>> = w.get(1..4).and_then(|t| t.iter().map(|x| x.parse().ok()).collect());
+        v.and_then(|v| v.try_into().ok()).ok_or_else(|| c.err(sec, "needs 3 numbers"))
+    };
+    let (mut dims, mut origin, mut spacing) = (None::<[usize; 3]>, [0.0; 3], [1.0; 3]);
+    let mut coords: [Option<Vec<f64>>; 3] = [None, None, None];
+    let mut points: Option<Vec<[f64; 3]>> = None;
+    let (mut point_fields, mut cell_fields) = (Vec::new(), Vec::new());
+    let mut target: Option<(bool, usize)> = None;
+    while let Some(l) = c.line() {
+        let w = words(l);
+        let kw = w[0].to_ascii_uppercase();
+        match kw.as_str() {
+            "DIMENSIONS" => {
+                let d = [1, 2, 3].map(|i| w.get(i).and_then(|x| x.parse::<usize>().ok()));
+                dims = Some([d[0], d[1], d[2]].map(|x| x.unwrap_or(0)));
+                if d.iter().any(|x| x.is_none()) {
+                    return Err(c.err("DIMENSIONS", "needs 3 counts"));
+                }
+            }
+            "ORIGIN" => origin = nums3(&c, "ORIGIN", &w)?,
+            "SPACING" | "ASPECT_RATIO" => spacing = nums3(&c, &kw, &w)?,
+            "X_COORDINATES" | "Y_COORDINATES" | "Z_COORDINATES" => {
+                let n = count(&c, &kw, w.get(1))?;
+                let ty = ty_of(&c, &kw, w.get(2).map(String::as_str).unwrap_or("float"))?;
+                coords[(kw.as_bytes()[0] - b'X') as usize] = Some(c.floats(&kw, n, ty)?);
+            }
+            "POINTS" => {
+                let n = count(&c, "POINTS", w.get(1))?;
+                let ty = ty_of(&c, "POINTS", w.get(2).map(String::as_str).unwrap_or("float"))?;
+                let v = c.floats("POINTS", n.checked_mul(3).ok_or_else(|| c.err("POINTS", "count overflow"))?, ty)?;
+                points = Some(v.chunks_exact(3).map(|p| [p[0], p[1], p[2]]).collect());
+            }
+            "POINT_DATA" => target = Some((true, count(&c, "POINT_DATA", w.get(1))?)),
+            "CELL_DATA" => target = Some((false, count(&c, "CELL_DATA", w.get(1))?)),
+            "SCALARS" | "VECTORS" | "NORMALS" | "TENSORS" => {
+                let (point, n) = target.ok_or_else(|| c.err(&kw, "attribute data before POINT_DATA/CELL_DATA"))?;
+                let name = unescape(w.get(1).ok_or_else(|| c.err(&kw, "no name"))?);
+                let (comps, tyname) = match kw.as_str() {
+                    "SCALARS" => (w.get(3).and_then(|s| s.parse().ok()).unwrap_or(1), w.get(2).cloned()),
+                    "TENSORS" => (9, w.get(2).cloned()),
+                    _ => (3, w.get(2).cloned()),
+                };
+                if comps == 0 || comps > 1 << 12 {
+                    return Err(c.err(&kw, format!("bad component count {comps}")));
+                }
+                let ty = ty_of(&c, &kw, tyname.as_deref().unwrap_or("float"))?;
+                if kw == "SCALARS" && c.peek_word().is_some_and(|t| t.eq_ignore_ascii_case(b"LOOKUP_TABLE")) {
+                    c.line();
+                }
+                let values = c.floats(&format!("{kw} {name}"), n.saturating_mul(comps), ty)?;
+                let f = RawField { name, components: comps, values };
+                if point {
+                    point_fields.push(f)
+                } else {
+                    cell_fields.push(f)
+                }
+            }
+            "FIELD" => {
+                let (point, t) = target.ok_or_else(|| c.err("FIELD", "FIELD data before POINT_DATA/CELL_DATA"))?;
+                for _ in 0..count(&c, "FIELD", w.get(2))? {
+                    skip_metadata(&mut c);
+                    let a = words(c.line().ok_or_else(|| c.err("FIELD", "truncated: array header missing"))?);
+                    if a[0] == "NULL_ARRAY" {
+                        continue;
+                    }
+                    let name = unescape(&a[0]);
+                    let comps = count(&c, "FIELD", a.get(1))?;
+                    let tuples = count(&c, "FIELD", a.get(2))?;
+                    let ty = ty_of(&c, "FIELD", a.get(3).map(String::as_str).unwrap_or("float"))?;
+                    let sec = format!("FIELD {name}");
+                    let n = comps.checked_mul(tuples).ok_or_else(|| c.err(&sec, "count overflow"))?;
+                    if tuples == t && comps > 0 {
+                        let f = RawField { name, components: comps, values: c.floats(&sec, n, ty)? };
+                        if point {
+                            point_fields.push(f)
+                        } else {
+                            cell_fields.push(f)
+                        }
+                    } else {
+                        c.skip(&sec, n, ty)?;
+                    }
+                }
+            }
+            "METADATA" => skip_metadata_body(&mut c),
+            "LOOKUP_TABLE" => {
+                let k = count(&c, "LOOKUP_TABLE", w.get(2))?;
+                c.skip("LOOKUP_TABLE", k.saturating_mul(4), if c.binary { Ty::U8 } else { Ty::F32 })?;
+            }
+            _ => {
+                let shown: String = String::from_utf8_lossy(&l[..l.len().min(40)]).into_owned();
+                return Err(c.err("keyword", format!("unexpected '{shown}' in a {kind} dataset")));
+            }
+        }
+    }
+    let d = dims.ok_or_else(|| c.err("DIMENSIONS", "missing section: no DIMENSIONS"))?;
+    let extent = [0, d[0] as i64 - 1, 0, d[1] as i64 - 1, 0, d[2] as i64 - 1];
+    let positions = match kind.as_str() {
+        "STRUCTURED_POINTS" => {
+            Positions::Image { origin, spacing, direction: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0] }
+        }
+        "RECTILINEAR_GRID" => {
+            let [x, y, z] = coords;
+            let missing =
+                || c.err("X_COORDINATES", "missing section: a RECTILINEAR_GRID needs X_, Y_ and Z_COORDINATES");
+            Positions::Rectilinear([x.ok_or_else(missing)?, y.ok_or_else(missing)?, z.ok_or_else(missing)?])
+        }
+        _ => Positions::Points(points.ok_or_else(|| c.err("POINTS", "missing section: no POINTS"))?),
+    };
+    let raw = Grid { extent, positions }.into_raw(file, point_fields, cell_fields)?;
+    let fmt = format!("legacy VTK {version} {} {kind}", if c.binary { "BINARY" } else { "ASCII" });
+    Ok((raw, fmt))
+}
+
 pub fn read(file: &str, bytes: &[u8]) -> Result<(Checked, String)> {
     let mut c = Cur { b: bytes, pos: 0, file, binary: false };
     let magic = c.line().unwrap_or_default();
@@ -554,8 +708,18 @@ pub fn read(file: &str, bytes: &[u8]) -> Result<(Checked, String)> {
     if ds.len() < 2 || !ds[0].eq_ignore_ascii_case("DATASET") {
         return Err(c.err("DATASET", format!("expected 'DATASET UNSTRUCTURED_GRID', found '{}'", ds.join(" "))));
     }
+    if ["STRUCTURED_POINTS", "RECTILINEAR_GRID", "STRUCTURED_GRID"].iter().any(|k| ds[1].eq_ignore_ascii_case(k)) {
+        return Err(c.err("DATASET", format!("{GRID_MARK} {} (read by read_any)", ds[1])));
+    }
     if !ds[1].eq_ignore_ascii_case("UNSTRUCTURED_GRID") {
-        return Err(c.err("DATASET", format!("DATASET {} is not supported (UNSTRUCTURED_GRID only)", ds[1])));
+        return Err(c.err(
+            "DATASET",
+            format!(
+                "DATASET {} is not a volume pbvr reads (UNSTRUCTURED_GRID, STRUCTURED_POINTS, RECTILINEAR_GRID, \
+                 STRUCTURED_GRID)",
+                ds[1]
+            ),
+        ));
     }
     let mut points: Option<(Vec<[f32; 3]>, Aabb)> = None;
     let mut cells: Option<(Conn, Ends, u64, ConnAt, Option<Measured>)> = None;

@@ -255,8 +255,11 @@ pub fn load_bytes_with(path: &Path, bytes: &[u8], progress: &dyn Fn(f64), linked
     let (raw, format, series) = match fmt {
         Format::Legacy => {
             // Checked while decoded: straight to the split, no RawMesh in between.
-            let (a, f) = legacy::read(&file, bytes)?;
-            let mut l = raw::build(a)?;
+            let (a, f) = legacy::read_any(&file, bytes)?;
+            let mut l = match a {
+                legacy::Legacy::Unstructured(a) => raw::build(a)?,
+                legacy::Legacy::Grid(r) => raw::assemble(r)?,
+            };
             l.report.format = f;
             return Ok(l);
         }
