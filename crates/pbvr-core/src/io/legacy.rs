@@ -634,18 +634,10 @@ fn read_grid(file: &str, bytes: &[u8]) -> Result<(super::raw::RawMesh, String)> 
             "FIELD" => {
                 let (point, t) = target.ok_or_else(|| c.err("FIELD", "FIELD data before POINT_DATA/CELL_DATA"))?;
                 for _ in 0..count(&c, "FIELD", w.get(2))? {
-                    skip_metadata(&mut c);
-                    let a = words(c.line().ok_or_else(|| c.err("FIELD", "truncated: array header missing"))?);
-                    if a[0] == "NULL_ARRAY" {
-                        continue;
-                    }
-                    let name = unescape(&a[0]);
-                    let comps = count(&c, "FIELD", a.get(1))?;
-                    let tuples = count(&c, "FIELD", a.get(2))?;
-                    let ty = ty_of(&c, "FIELD", a.get(3).map(String::as_str).unwrap_or("float"))?;
+                    let Some((name, comps, tuples, ty)) = field_header(&mut c)? else { continue };
                     let sec = format!("FIELD {name}");
                     let n = comps.checked_mul(tuples).ok_or_else(|| c.err(&sec, "count overflow"))?;
-                    if tuples == t && comps > 0 {
+                    if tuples == t {
                         let f = RawField { name, components: comps, values: c.floats(&sec, n, ty)? };
                         if point {
                             point_fields.push(f)
@@ -919,18 +911,7 @@ pub fn read(file: &str, bytes: &[u8]) -> Result<(Checked, String)> {
             "FIELD" => {
                 let na = count(&c, "FIELD", w.get(2))?;
                 for _ in 0..na {
-                    skip_metadata(&mut c);
-                    let a = words(c.line().ok_or_else(|| c.err("FIELD", "truncated: array header missing"))?);
-                    if a[0] == "NULL_ARRAY" {
-                        continue;
-                    }
-                    let name = unescape(&a[0]);
-                    let comps = count(&c, "FIELD", a.get(1))?;
-                    let tuples = count(&c, "FIELD", a.get(2))?;
-                    let ty = ty_of(&c, "FIELD", a.get(3).map(String::as_str).unwrap_or("float"))?;
-                    if comps == 0 {
-                        return Err(c.err("FIELD", format!("array {name}: 0 components")));
-                    }
+                    let Some((name, comps, tuples, ty)) = field_header(&mut c)? else { continue };
                     let sec = format!("FIELD {name}");
                     let n = comps.checked_mul(tuples).ok_or_else(|| c.err(&sec, "count overflow"))?;
                     match target {
@@ -1042,6 +1023,27 @@ fn index_error(c: &mut Cur, at: ConnAt, ends: &Ends, np: usize) -> Error {
 }
 
 /// Skips a `METADATA` block if one starts here.
+/// The header of one array of a `FIELD` block (after any `METADATA`): name, components,
+/// tuples and type; `None` for a `NULL_ARRAY`.
+fn field_header(c: &mut Cur) -> Result<Option<(String, usize, usize, Ty)>> {
+    skip_metadata(c);
+    let a = words(c.line().ok_or_else(|| c.err("FIELD", "truncated: array header missing"))?);
+    if a[0] == "NULL_ARRAY" {
+        return Ok(None);
+    }
+    let name = unescape(&a[0]);
+    let num = |s: Option<&String>| -> Result<usize> {
+        s.and_then(|s| s.parse::<usize>().ok()).ok_or_else(|| c.err("FIELD", format!("bad count {s:?}")))
+    };
+    let (comps, tuples) = (num(a.get(1))?, num(a.get(2))?);
+    let t = a.get(3).map(String::as_str).unwrap_or("float");
+    let ty = Ty::from_legacy(t).ok_or_else(|| c.err("FIELD", format!("unknown data type '{t}'")))?;
+    if comps == 0 {
+        return Err(c.err("FIELD", format!("array {name}: 0 components")));
+    }
+    Ok(Some((name, comps, tuples, ty)))
+}
+
 fn skip_metadata(c: &mut Cur) {
     if c.peek_word().is_some_and(|t| t.eq_ignore_ascii_case(b"METADATA")) {
         c.line();
