@@ -150,10 +150,10 @@ impl Resident {
                         (Some(Gradients::Point(g)), false) => v.extend_from_slice(&g[i]),
                         (Some(g), true) => v.extend(g.at(mesh, i).iter().flatten()),
                         (Some(_), false) => {
-                            return Err(GpuError::Unsupported {
-                                what: "flat normals of a point field".into(),
-                                advice: "use smooth normals on the GPU, or --backend cpu",
-                            })
+                            return Err(GpuError::Core(pbvr_core::Error::Internal(
+                                "flat normals of a point field reached the upload (the frame check refuses them)"
+                                    .into(),
+                            )))
                         }
                         (None, _) => {}
                     }

@@ -70,8 +70,8 @@ impl Grid {
         self.dims().iter().map(|&n| n.saturating_sub(1)).product()
     }
 
-    /// Checks the extent and the positions against each other; the error names `file`.
-    pub fn check(&self, file: &str) -> Result<()> {
+    /// Checks the extent (a volume, at most [`MAX_GRID_CELLS`] cells); the error names `file`.
+    pub fn check_extent(&self, file: &str) -> Result<()> {
         let e = self.extent;
         if (0..3).any(|a| e[2 * a + 1] < e[2 * a]) {
             return Err(Error::parse(file, "Extent", format!("empty extent {e:?} (each axis needs max ≥ min)")));
@@ -96,6 +96,13 @@ impl Grid {
                 d[0], d[1], d[2]
             )));
         }
+        Ok(())
+    }
+
+    /// Checks the extent and the positions against each other; the error names `file`.
+    pub fn check(&self, file: &str) -> Result<()> {
+        self.check_extent(file)?;
+        let d = self.dims();
         match &self.positions {
             Positions::Image { origin, spacing, direction } => {
                 if !origin.iter().chain(spacing).chain(direction).all(|v| v.is_finite()) {
@@ -237,10 +244,13 @@ pub type GridPiece = (Grid, Vec<RawField>, Vec<RawField>);
 /// values, and every cell has the id it has in the whole grid). Cells no piece covers are
 /// hidden. The fields are those of the first piece; the others must have them too.
 pub fn assemble(file: &str, pieces: Vec<GridPiece>) -> Result<GridPiece> {
-    let Some(first) = pieces.first() else { return Err(Error::parse(file, "Piece", "no pieces")) };
+    let mut pieces = pieces;
     if pieces.len() == 1 {
-        return Ok(pieces.into_iter().next().expect("one piece"));
+        if let Some(one) = pieces.pop() {
+            return Ok(one);
+        }
     }
+    let Some(first) = pieces.first() else { return Err(Error::parse(file, "Piece", "no pieces")) };
     let mut w = first.0.extent;
     for (g, _, _) in &pieces {
         for a in 0..3 {
@@ -250,10 +260,8 @@ pub fn assemble(file: &str, pieces: Vec<GridPiece>) -> Result<GridPiece> {
     }
     let whole = Grid { extent: w, positions: first.0.positions.clone() };
     let [nx, ny, nz] = whole.dims();
+    whole.check_extent(file)?;
     let (np, nc) = (whole.n_points(), whole.n_cells());
-    if nc > MAX_GRID_CELLS {
-        whole.check(file)?;
-    }
     let [cx, cy, _] = [nx - 1, ny - 1, nz - 1];
     let mut points = vec![[0.0f64; 3]; if matches!(whole.positions, Positions::Points(_)) { np } else { 0 }];
     let mut coords: [Vec<f64>; 3] = [vec![0.0; nx], vec![0.0; ny], vec![0.0; nz]];

@@ -544,30 +544,55 @@ pub enum Legacy {
 
 /// Reads a legacy file (either kind), with its format name.
 pub fn read_any(file: &str, bytes: &[u8]) -> Result<(Legacy, String)> {
-    match read(file, bytes) {
-        Err(Error::Parse { message, .. }) if message.starts_with(GRID_MARK) => {
-            let (raw, f) = read_grid(file, bytes)?;
-            Ok((Legacy::Grid(raw), f))
-        }
-        r => r.map(|(c, f)| (Legacy::Unstructured(c), f)),
+    let mut c = Cur { b: bytes, pos: 0, file, binary: false };
+    let h = header(&mut c)?;
+    if GRID_KINDS.iter().any(|k| h.kind.eq_ignore_ascii_case(k)) {
+        let (raw, f) = read_grid(c, &h)?;
+        return Ok((Legacy::Grid(raw), f));
     }
+    read(file, bytes).map(|(c, f)| (Legacy::Unstructured(c), f))
 }
 
-/// The start of [`read`]'s refusal of a structured dataset (which [`read_any`] reads instead).
-const GRID_MARK: &str = "structured dataset";
+/// The structured datasets, read by [`read_any`] through `io::grid`.
+const GRID_KINDS: [&str; 3] = ["STRUCTURED_POINTS", "RECTILINEAR_GRID", "STRUCTURED_GRID"];
+
+/// What a legacy file's first four lines say.
+struct Header {
+    version: String,
+    /// The dataset kind as written (`UNSTRUCTURED_GRID`, ...).
+    kind: String,
+}
+
+/// Reads the magic line, the title, the encoding (setting `c.binary`) and the `DATASET` line.
+fn header(c: &mut Cur) -> Result<Header> {
+    let magic = c.line().unwrap_or_default();
+    let magic_s = String::from_utf8_lossy(magic).trim().to_string();
+    let version = magic_s.strip_prefix("# vtk DataFile Version").map(|v| v.trim().to_string()).ok_or_else(|| {
+        c.err("header", format!("bad magic: first line is '{magic_s}', not '# vtk DataFile Version x.y'"))
+    })?;
+    // Title line: may be empty, so take the raw next line.
+    let rest = &c.b[c.pos.min(c.b.len())..];
+    let end = memchr::memchr(b'\n', rest).map(|e| e + 1).unwrap_or(rest.len());
+    c.pos += end;
+    let enc = words(c.line().unwrap_or_default());
+    match enc.first().map(|s| s.to_ascii_uppercase()).as_deref() {
+        Some("ASCII") => {}
+        Some("BINARY") => c.binary = true,
+        other => return Err(c.err("header", format!("expected ASCII or BINARY, found {other:?}"))),
+    }
+    let ds = words(c.line().unwrap_or_default());
+    if ds.len() < 2 || !ds[0].eq_ignore_ascii_case("DATASET") {
+        return Err(c.err("DATASET", format!("expected 'DATASET UNSTRUCTURED_GRID', found '{}'", ds.join(" "))));
+    }
+    Ok(Header { version, kind: ds[1].clone() })
+}
 
 /// The structured datasets: `DIMENSIONS` and `ORIGIN`/`SPACING` (or `ASPECT_RATIO`),
 /// `X_COORDINATES`/`Y_COORDINATES`/`Z_COORDINATES`, or `POINTS`; then `POINT_DATA`/`CELL_DATA`
 /// with `SCALARS` (and `LOOKUP_TABLE`), `VECTORS`, `NORMALS`, `TENSORS` and `FIELD` arrays.
-fn read_grid(file: &str, bytes: &[u8]) -> Result<(super::raw::RawMesh, String)> {
+fn read_grid(mut c: Cur, h: &Header) -> Result<(super::raw::RawMesh, String)> {
     use super::grid::{Grid, Positions};
-    let mut c = Cur { b: bytes, pos: 0, file, binary: false };
-    let magic = String::from_utf8_lossy(c.line().unwrap_or_default()).trim().to_string();
-    let version = magic.strip_prefix("# vtk DataFile Version").map(|v| v.trim().to_string()).unwrap_or_default();
-    let rest = &bytes[c.pos.min(bytes.len())..];
-    c.pos += memchr::memchr(b'\n', rest).map(|e| e + 1).unwrap_or(rest.len());
-    c.binary = words(c.line().unwrap_or_default()).first().is_some_and(|e| e.eq_ignore_ascii_case("BINARY"));
-    let kind = words(c.line().unwrap_or_default()).get(1).map(|k| k.to_ascii_uppercase()).unwrap_or_default();
+    let (file, version, kind) = (c.file, &h.version, h.kind.to_ascii_uppercase());
     let ty_of =
         |c: &Cur, sec: &str, s: &str| Ty::from_legacy(s).ok_or_else(|| c.err(sec, format!("unknown data type '{s}'")));
     let count = |c: &Cur, sec: &str, s: Option<&String>| -> Result<usize> {
@@ -681,35 +706,13 @@ fn read_grid(file: &str, bytes: &[u8]) -> Result<(super::raw::RawMesh, String)> 
 
 pub fn read(file: &str, bytes: &[u8]) -> Result<(Checked, String)> {
     let mut c = Cur { b: bytes, pos: 0, file, binary: false };
-    let magic = c.line().unwrap_or_default();
-    let magic_s = String::from_utf8_lossy(magic).trim().to_string();
-    let version = magic_s.strip_prefix("# vtk DataFile Version").map(|v| v.trim().to_string()).ok_or_else(|| {
-        c.err("header", format!("bad magic: first line is '{magic_s}', not '# vtk DataFile Version x.y'"))
-    })?;
-    // Title line: may be empty, so take the raw next line.
-    let rest = &bytes[c.pos.min(bytes.len())..];
-    let end = memchr::memchr(b'\n', rest).map(|e| e + 1).unwrap_or(rest.len());
-    c.pos += end;
-    let enc = words(c.line().unwrap_or_default());
-    match enc.first().map(|s| s.to_ascii_uppercase()).as_deref() {
-        Some("ASCII") => {}
-        Some("BINARY") => c.binary = true,
-        other => return Err(c.err("header", format!("expected ASCII or BINARY, found {other:?}"))),
-    }
-    let ds = words(c.line().unwrap_or_default());
-    if ds.len() < 2 || !ds[0].eq_ignore_ascii_case("DATASET") {
-        return Err(c.err("DATASET", format!("expected 'DATASET UNSTRUCTURED_GRID', found '{}'", ds.join(" "))));
-    }
-    if ["STRUCTURED_POINTS", "RECTILINEAR_GRID", "STRUCTURED_GRID"].iter().any(|k| ds[1].eq_ignore_ascii_case(k)) {
-        return Err(c.err("DATASET", format!("{GRID_MARK} {} (read by read_any)", ds[1])));
-    }
-    if !ds[1].eq_ignore_ascii_case("UNSTRUCTURED_GRID") {
+    let Header { version, kind } = header(&mut c)?;
+    if !kind.eq_ignore_ascii_case("UNSTRUCTURED_GRID") {
         return Err(c.err(
             "DATASET",
             format!(
-                "DATASET {} is not a volume pbvr reads (UNSTRUCTURED_GRID, STRUCTURED_POINTS, RECTILINEAR_GRID, \
-                 STRUCTURED_GRID)",
-                ds[1]
+                "DATASET {kind} is not a volume pbvr reads (UNSTRUCTURED_GRID, STRUCTURED_POINTS, RECTILINEAR_GRID, \
+                 STRUCTURED_GRID)"
             ),
         ));
     }

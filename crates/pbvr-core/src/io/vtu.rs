@@ -812,6 +812,11 @@ pub fn read_pvtu(path: &Path, bytes: &[u8], progress: &dyn Fn(f64), linked: supe
 
 /// The files of a `.pvtu`'s pieces, in order, resolved against the file's folder.
 pub fn pvtu_sources(path: &Path, bytes: &[u8]) -> Result<Vec<PathBuf>> {
+    Ok(parallel(path, bytes)?.1)
+}
+
+/// A parallel file's dataset type (`PUnstructuredGrid`, `PImageData`, ...) and its pieces' files.
+fn parallel(path: &Path, bytes: &[u8]) -> Result<(String, Vec<PathBuf>)> {
     let file = path.display().to_string();
     let doc = parse_doc(&file, bytes)?;
     if !matches!(doc.kind.as_str(), "PUnstructuredGrid" | "PImageData" | "PRectilinearGrid" | "PStructuredGrid") {
@@ -829,13 +834,15 @@ pub fn pvtu_sources(path: &Path, bytes: &[u8]) -> Result<Vec<PathBuf>> {
         return Err(Error::parse(&file, "Piece", "no <Piece Source=...> in the file"));
     }
     let dir = path.parent().unwrap_or(Path::new("."));
-    doc.pieces
+    let sources = doc
+        .pieces
         .iter()
         .map(|p| {
             let src = p.source.as_ref().ok_or_else(|| Error::parse(&file, "Piece", "Piece without Source"))?;
             Ok(dir.join(src))
         })
-        .collect()
+        .collect::<Result<_>>()?;
+    Ok((doc.kind, sources))
 }
 
 /// Reads pieces `which` (all when `None`) of a `.pvtu`, merged.
@@ -847,14 +854,13 @@ pub fn read_pvtu_pieces(
     linked: super::LinkedFn<'_>,
 ) -> Result<RawMesh> {
     let file = path.display().to_string();
-    let sources = pvtu_sources(path, bytes)?;
+    let (kind, sources) = parallel(path, bytes)?;
     let which = which.unwrap_or(0..sources.len());
     let Some(chosen) = sources.get(which.clone()) else {
         return Err(Error::parse(&file, "Piece", format!("pieces {which:?} asked of {} pieces", sources.len())));
     };
     let n = chosen.len();
-    let head = parse_doc(&file, split_appended(bytes).0)?;
-    if head.kind != "PUnstructuredGrid" {
+    if kind != "PUnstructuredGrid" {
         // A parallel grid: its pieces assembled into one grid by their extents.
         let mut pieces = Vec::new();
         for (i, pp) in chosen.iter().enumerate() {

@@ -175,14 +175,7 @@ def render_scene(scene, *, mesh=None, method="particles", backend="auto", thread
     """
     if not isinstance(scene, Scene):
         scene = _os.fspath(scene)
-    allowed = {
-        "mode", "particles", "subpixel_level", "ensembles", "seed", "layers", "size", "depth_enhancement", "shade",
-    }
-    unknown = sorted(set(overrides) - allowed)
-    if unknown:
-        raise RefusedError(f"unknown override(s) {', '.join(unknown)} (allowed: {', '.join(sorted(allowed))})")
-    if "size" in overrides:
-        overrides["size"] = _size(overrides["size"])
+    overrides = _overrides(overrides)
     if mesh is not None:
         mesh = _as_mesh(mesh)
     return _pbvr._render_scene(scene, mesh, method=method, backend=backend, threads=threads, **overrides)
