@@ -21,6 +21,16 @@ impl Picture {
         Picture { width, height, pixels: vec![color; width as usize * height as usize] }
     }
 
+    /// A picture of 8-bit RGB bytes (row 0 at the top): [`Picture::to_rgb8`] gives them back.
+    /// None when `rgb` is not `width × height × 3` bytes.
+    pub fn from_rgb8(width: u32, height: u32, rgb: &[u8]) -> Option<Picture> {
+        (rgb.len() == width as usize * height as usize * 3).then(|| Picture {
+            width,
+            height,
+            pixels: rgb.chunks_exact(3).map(|c| [c[0], c[1], c[2]].map(|v| v as f32 / 255.0)).collect(),
+        })
+    }
+
     /// Pixel at column `x`, row `y` (from the top).
     pub fn at(&self, x: u32, y: u32) -> [f32; 3] {
         self.pixels[y as usize * self.width as usize + x as usize]

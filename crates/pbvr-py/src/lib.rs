@@ -24,6 +24,11 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
 
+/// The web module built in by `build.rs` (`MODULE`: glue, wasm, digest — or None).
+mod web_module {
+    include!(concat!(env!("OUT_DIR"), "/web_module.rs"));
+}
+
 pyo3::create_exception!(pbvr, Error, PyException, "Base of every exception pbvr raises.");
 pyo3::create_exception!(pbvr, IoError, Error, "A file could not be read or written.");
 pyo3::create_exception!(
@@ -412,6 +417,13 @@ impl Mesh {
         }
     }
 
+    /// The mesh as the notebook widget sends it (`pbvr_core::io::wire`): the header's JSON
+    /// text and one `bytes` per array (points, tetrahedra, cell ids if any, fields).
+    fn _wire<'py>(&self, py: Python<'py>) -> (String, Vec<Bound<'py, PyBytes>>) {
+        let (header, buffers) = py.detach(|| pbvr_core::io::wire::encode(&self.mesh, self.cells_in));
+        (header, buffers.iter().map(|b| PyBytes::new(py, b)).collect())
+    }
+
     /// This mesh as a `pyvista.UnstructuredGrid` of its tetrahedra with its fields (needs PyVista).
     fn to_pyvista<'py>(slf: &Bound<'py, Self>) -> PyResult<Bound<'py, PyAny>> {
         slf.py().import("pbvr._convert")?.getattr("to_pyvista")?.call1((slf,))
@@ -437,6 +449,30 @@ pub struct Image {
 
 #[pymethods]
 impl Image {
+    /// Image(array): a picture from a (height, width, 3) uint8 array, row 0 at the top (its
+    /// `array` gives it back); `stats` is empty.
+    #[new]
+    fn new(py: Python<'_>, array: &Bound<'_, PyAny>) -> PyResult<Image> {
+        if array.cast::<PyUntypedArray>().is_err() {
+            return Err(array_err("Image(array) takes a (height, width, 3) uint8 numpy array"));
+        }
+        let rgb = rgb8(py, array, "array")?;
+        let picture = Picture::from_rgb8(rgb.width, rgb.height, &rgb.data)
+            .ok_or_else(|| InternalError::new_err("Image: the array's bytes do not fill its shape"))?;
+        Ok(Image { picture, stats: serde_json::json!({}) })
+    }
+
+    /// Image._from_png(data): the picture of PNG bytes (the notebook widget's pictures).
+    #[staticmethod]
+    fn _from_png(data: &[u8]) -> PyResult<Image> {
+        let img = image::load_from_memory_with_format(data, image::ImageFormat::Png)
+            .map_err(|e| ParseError::new_err(format!("not a PNG picture: {e}")))?
+            .to_rgb8();
+        let picture = Picture::from_rgb8(img.width(), img.height(), img.as_raw())
+            .ok_or_else(|| InternalError::new_err("PNG decoding gave a short image"))?;
+        Ok(Image { picture, stats: serde_json::json!({}) })
+    }
+
     /// The pixels as a new numpy (height, width, 3) uint8 array, row 0 at the top
     /// (the bytes `save` writes).
     #[getter]
@@ -936,6 +972,47 @@ fn _render_scene(
     render_scene_of(py, m, s, method, backend, threads)
 }
 
+/// _complete_scene(mesh, scene=None, ...): the whole scene `pbvr render` would draw of `mesh`
+/// for `scene` (a `Scene`, a scene file, or None: the mesh's defaults) with the CLI's
+/// overrides — what `pbvr.show` hands the widget.
+#[pyfunction]
+#[pyo3(signature = (mesh, scene=None, mode=None, particles=None, subpixel_level=None, ensembles=None, seed=None,
+    layers=None, size=None, depth_enhancement=None, shade=None))]
+#[allow(clippy::too_many_arguments)]
+fn _complete_scene(
+    py: Python<'_>,
+    mesh: &Mesh,
+    scene: Option<&Bound<'_, PyAny>>,
+    mode: Option<&str>,
+    particles: Option<u64>,
+    subpixel_level: Option<u32>,
+    ensembles: Option<u32>,
+    seed: Option<u32>,
+    layers: Option<u32>,
+    size: Option<(u32, u32)>,
+    depth_enhancement: Option<bool>,
+    shade: Option<bool>,
+) -> PyResult<PyScene> {
+    let o = overrides(mode, particles, subpixel_level, ensembles, seed, layers, size, depth_enhancement, shade)?;
+    let mut spec = match scene {
+        Some(s) => spec_of(py, s)?,
+        None => SceneSpec::parse("{}", Path::new(".")).map_err(err)?,
+    };
+    o.apply_spec(&mut spec).map_err(err)?;
+    let size = o.checked_size().map_err(err)?;
+    let m = py.detach(|| with_derived(mesh.mesh.clone(), &spec))?;
+    let (s, _) = spec.complete(&m, mesh.cells_in, size).map_err(err)?;
+    Ok(PyScene { scene: s })
+}
+
+/// The web module the notebook widget runs (`scripts/web.sh`'s `pbvr_web.js` and
+/// `pbvr_web_bg.wasm`, built into this extension by its build script), as (glue text, wasm
+/// bytes, a digest naming this build), or None when the extension was built without it.
+#[pyfunction]
+fn _web_module(py: Python<'_>) -> Option<(&'static str, Bound<'_, PyBytes>, &'static str)> {
+    web_module::MODULE.map(|(glue, wasm, digest)| (glue, PyBytes::new(py, wasm), digest))
+}
+
 /// The spec of a `Scene` object, a scene file (blocks left out take the mesh's defaults),
 /// or a bare mesh or series file.
 fn spec_of(py: Python<'_>, scene: &Bound<'_, PyAny>) -> PyResult<SceneSpec> {
@@ -1137,6 +1214,8 @@ fn _pbvr(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(_movie, m)?)?;
     m.add_function(wrap_pyfunction!(_compare, m)?)?;
     m.add_function(wrap_pyfunction!(default_threads, m)?)?;
+    m.add_function(wrap_pyfunction!(_complete_scene, m)?)?;
+    m.add_function(wrap_pyfunction!(_web_module, m)?)?;
     m.add("Error", py.get_type::<Error>())?;
     m.add("IoError", py.get_type::<IoError>())?;
     m.add("ParseError", py.get_type::<ParseError>())?;

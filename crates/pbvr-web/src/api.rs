@@ -19,7 +19,9 @@
 //! - `volumes()`: the number of volumes loaded;
 //! - `orbit(degrees, frames)`: a promise of the measured milliseconds of each of `frames`
 //!   frames while the camera orbits `degrees` a frame (as `pbvr view --orbit`): for
-//!   benchmarks of the frame budget (`tests/measure.mjs`).
+//!   benchmarks of the frame budget (`tests/measure.mjs`);
+//! - `applyScene(text)`: shows a scene file's text (its `mesh` ignored) on the volume shown;
+//!   throws the error when the scene is refused (the view is unchanged then).
 
 use crate::fetch;
 use crate::page::{info, with_app};
@@ -39,7 +41,8 @@ async fn sleep(ms: i32) {
     let _ = wasm_bindgen_futures::JsFuture::from(p).await;
 }
 
-fn now() -> f64 {
+/// The page's clock, ms.
+pub(crate) fn now() -> f64 {
     web_sys::window().and_then(|w| w.performance()).map_or(0.0, |p| p.now())
 }
 
@@ -148,9 +151,27 @@ fn set(obj: &js_sys::Object, name: &str, f: JsValue) {
     let _ = js_sys::Reflect::set(obj, &name.into(), &f);
 }
 
-/// Installs `window.pbvr`.
+/// Installs `window.pbvr` ([`handle`]).
 pub fn install() {
+    if let Some(w) = web_sys::window() {
+        let _ = js_sys::Reflect::set(&w, &"pbvr".into(), &handle());
+    }
+}
+
+/// The functions above (and `applyScene(text)`: shows a scene file's text on the volume
+/// shown, throwing its error when refused) as one object: `window.pbvr`, or a notebook
+/// widget's handle.
+pub fn handle() -> js_sys::Object {
     let obj = js_sys::Object::new();
+    set(
+        &obj,
+        "applyScene",
+        Closure::<dyn Fn(String) -> Result<JsValue, JsValue>>::new(|text: String| {
+            with_app(|a| a.apply_scene_text(&text))?.map_err(|e| JsValue::from(format!("{e:#}")))?;
+            Ok(JsValue::TRUE)
+        })
+        .into_js_value(),
+    );
     set(&obj, "status", Closure::<dyn Fn() -> Result<JsValue, JsValue>>::new(status).into_js_value());
     set(
         &obj,
@@ -213,7 +234,5 @@ pub fn install() {
         })
         .into_js_value(),
     );
-    if let Some(w) = web_sys::window() {
-        let _ = js_sys::Reflect::set(&w, &"pbvr".into(), &obj);
-    }
+    obj
 }

@@ -9,7 +9,9 @@
 //! (no `navigator.gpu`, no adapter, a refused device, or `?backend=cpu`), by the CPU
 //! backend on the page's one thread, with a notice saying so. Files are read in the page
 //! and never uploaded: dropped or opened ones, or fetched from `?mesh=URL` (and
-//! `&scene=URL`). Scripts and tests drive the page through `window.pbvr` ([`api`]).
+//! `&scene=URL`). Scripts and tests drive the page through `window.pbvr` ([`api`]). The
+//! page's `index.html` calls `startPage()`; a notebook widget (`pbvr.show`) calls
+//! [`widget::mount`] on a canvas of its own with a mesh sent from Python.
 //!
 //! Natively the crate is empty: everything here is the browser's.
 
@@ -21,3 +23,5 @@ pub mod api;
 mod fetch;
 #[cfg(target_arch = "wasm32")]
 mod page;
+#[cfg(target_arch = "wasm32")]
+pub mod widget;

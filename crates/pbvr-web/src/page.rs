@@ -119,7 +119,7 @@ async fn own_device() -> Result<pbvr_gpu::Gpu, String> {
 }
 
 /// How the frames are drawn and shown.
-enum Drawing {
+pub(crate) enum Drawing {
     /// The GPU backend on a device of the page's own; the window on WebGL shows each picture
     /// read back without waiting.
     DeviceBesideWindow(pbvr_gpu::Gpu),
@@ -144,7 +144,7 @@ fn demo() -> Result<(Volume, pbvr_core::Scene), String> {
 
 /// The first volume, its scene, the series members still to load, and a load error (the
 /// page then starts on the demo and shows it).
-type First = (Volume, pbvr_core::Scene, Vec<(f64, PathBuf, Vec<u8>)>, Option<String>);
+pub(crate) type First = (Volume, pbvr_core::Scene, Vec<(f64, PathBuf, Vec<u8>)>, Option<String>);
 
 async fn first_volume(q: &Query) -> Result<First, String> {
     let (v, mut s, rest, e) = first_volume_unsized(q).await?;
@@ -280,6 +280,98 @@ fn banner(msg: &str) {
     web_sys::console::error_1(&msg.into());
 }
 
+/// How a viewer draws, found out before it starts: the backend and window, the notice shown
+/// above the controls, and the frame budget.
+pub(crate) struct Choice {
+    drawing: Drawing,
+    notice: Option<String>,
+    /// The frame budget, ms.
+    pub budget: f64,
+}
+
+/// Chooses how to draw: the CPU when `cpu` (or without WebGPU, unless `need_gpu`: then an
+/// error saying why), else WebGPU — beside the window, or sharing it with `present_webgpu`.
+/// The budget is `budget_ms`, else 200 ms on a software adapter or the CPU, 60 Hz on a GPU.
+pub(crate) async fn choose(
+    cpu: bool,
+    need_gpu: bool,
+    present_webgpu: bool,
+    budget_ms: Option<f64>,
+) -> Result<Choice, String> {
+    let adapter = if cpu { Err("backend=cpu".to_string()) } else { webgpu_adapter().await };
+    if let (Err(why), true) = (&adapter, need_gpu) {
+        return Err(format!("backend=gpu, but WebGPU cannot draw here: {why}"));
+    }
+    // A software adapter (SwiftShader) or the CPU on one thread: a 200 ms budget; a GPU: 60 Hz.
+    let slow = adapter.as_ref().map_or(true, |(_, fallback)| *fallback);
+    let budget = budget_ms.unwrap_or(if slow { 200.0 } else { 1000.0 / 60.0 });
+    let notice = adapter.as_ref().err().map(|why| format!("No WebGPU ({why}): drawing on the CPU, on one thread."));
+    INFO.with(|i| {
+        i.borrow_mut().adapter = match &adapter {
+            Ok((name, _)) => name.clone(),
+            Err(why) => format!("none: {why}"),
+        }
+    });
+    // WebGPU draws; the window shows its pictures through WebGL (a read-back a frame, without
+    // waiting), or with `present=webgpu` from the device itself. Without a device, the CPU.
+    let (drawing, notice) = match (&adapter, present_webgpu) {
+        (Err(_), _) => (Drawing::Cpu, notice),
+        (Ok(_), true) => (Drawing::SharedDevice, notice),
+        (Ok(_), false) => match own_device().await {
+            Ok(gpu) => (Drawing::DeviceBesideWindow(gpu), notice),
+            Err(why) if need_gpu => return Err(format!("backend=gpu, but the WebGPU device failed: {why}")),
+            Err(why) => {
+                INFO.with(|i| i.borrow_mut().adapter = format!("none: {why}"));
+                (Drawing::Cpu, Some(format!("No WebGPU device ({why}): drawing on the CPU, on one thread.")))
+            }
+        },
+    };
+    Ok(Choice { drawing, notice, budget })
+}
+
+/// The first volume again, for a second start on the CPU.
+pub(crate) type Again = std::pin::Pin<Box<dyn std::future::Future<Output = Result<First, String>>>>;
+
+/// Starts the viewer in `canvas` as `choice` says, on `first`; when a WebGPU window fails to
+/// start, starts again on the CPU with `again`'s volume (unless `need_gpu`). Keeps the
+/// runner for [`with_app`].
+pub(crate) async fn launch(
+    canvas: web_sys::HtmlCanvasElement,
+    choice: Choice,
+    first: First,
+    size: Option<(u32, u32)>,
+    need_gpu: bool,
+    again: Again,
+) -> Result<(), String> {
+    let Choice { drawing, notice, budget } = choice;
+    let retry = !matches!(drawing, Drawing::Cpu) && !need_gpu;
+    let runner = match start_on(canvas.clone(), drawing, first, budget, notice, size).await {
+        Ok(r) => r,
+        Err(e) if retry => {
+            // The window could not start: the CPU draws, WebGL shows it.
+            let why = fetch::js_error(e);
+            INFO.with(|i| i.borrow_mut().adapter = format!("none: WebGPU failed to start ({why})"));
+            let notice = Some(format!("WebGPU failed to start ({why}): drawing on the CPU, on one thread."));
+            start_on(canvas, Drawing::Cpu, again.await?, budget, notice, size).await.map_err(fetch::js_error)?
+        }
+        Err(e) => return Err(fetch::js_error(e)),
+    };
+    RUNNER.with(|r| *r.borrow_mut() = Some(runner));
+    Ok(())
+}
+
+/// Stops the viewer and frees its canvas (the notebook widget's output cell cleared).
+pub(crate) fn stop() {
+    if let Some(r) = RUNNER.with(|r| r.borrow_mut().take()) {
+        r.destroy();
+    }
+}
+
+/// Records how long the first mesh took to fetch and read.
+pub(crate) fn set_load_ms(ms: f64) {
+    INFO.with(|i| i.borrow_mut().load_ms = ms);
+}
+
 async fn run() -> Result<(), String> {
     let q = query();
     let doc = web_sys::window().and_then(|w| w.document()).ok_or("no document")?;
@@ -289,62 +381,30 @@ async fn run() -> Result<(), String> {
         .ok_or("the page has no <canvas>")?
         .dyn_into()
         .map_err(|_| "the first canvas is not a canvas")?;
-    let adapter = if q.cpu { Err("?backend=cpu".to_string()) } else { webgpu_adapter().await };
-    // A software adapter (SwiftShader) or the CPU on one thread: a 200 ms budget; a GPU: 60 Hz.
-    let slow = adapter.as_ref().map_or(true, |(_, fallback)| *fallback);
-    let budget = q.budget_ms.unwrap_or(if slow { 200.0 } else { 1000.0 / 60.0 });
-    let notice = adapter.as_ref().err().map(|why| format!("No WebGPU ({why}): drawing on the CPU, on one thread."));
-    INFO.with(|i| {
-        i.borrow_mut().adapter = match &adapter {
-            Ok((name, _)) => name.clone(),
-            Err(why) => format!("none: {why}"),
-        }
-    });
-    let t0 = web_sys::window().and_then(|w| w.performance()).map_or(0.0, |p| p.now());
+    let choice = choose(q.cpu, false, q.present_webgpu, q.budget_ms).await?;
+    let t0 = crate::api::now();
     let first = first_volume(&q).await?;
-    let t1 = web_sys::window().and_then(|w| w.performance()).map_or(0.0, |p| p.now());
-    INFO.with(|i| i.borrow_mut().load_ms = t1 - t0);
-    // WebGPU draws; the window shows its pictures through WebGL (a read-back a frame, without
-    // waiting), or with `?present=webgpu` from the device itself. Without a device, the CPU.
-    let (drawing, notice) = match (&adapter, q.present_webgpu) {
-        (Err(_), _) => (Drawing::Cpu, notice),
-        (Ok(_), true) => (Drawing::SharedDevice, notice),
-        (Ok(_), false) => match own_device().await {
-            Ok(gpu) => (Drawing::DeviceBesideWindow(gpu), notice),
-            Err(why) => {
-                INFO.with(|i| i.borrow_mut().adapter = format!("none: {why}"));
-                (Drawing::Cpu, Some(format!("No WebGPU device ({why}): drawing on the CPU, on one thread.")))
-            }
-        },
-    };
-    let retry = !matches!(drawing, Drawing::Cpu);
-    let runner = match start_on(canvas.clone(), drawing, first, budget, notice, q.size).await {
-        Ok(r) => r,
-        Err(e) if retry => {
-            // The window could not start: the CPU draws, WebGL shows it.
-            let why = fetch::js_error(e);
-            INFO.with(|i| i.borrow_mut().adapter = format!("none: WebGPU failed to start ({why})"));
-            let notice = Some(format!("WebGPU failed to start ({why}): drawing on the CPU, on one thread."));
-            start_on(canvas, Drawing::Cpu, first_volume(&q).await?, budget, notice, q.size)
-                .await
-                .map_err(fetch::js_error)?
-        }
-        Err(e) => return Err(fetch::js_error(e)),
-    };
-    RUNNER.with(|r| *r.borrow_mut() = Some(runner));
+    set_load_ms(crate::api::now() - t0);
+    let size = q.size;
+    launch(canvas, choice, first, size, false, Box::pin(async move { first_volume(&q).await })).await?;
     // `window.pbvr` appears once the viewer runs: scripts wait for it.
     crate::api::install();
     Ok(())
 }
 
-/// The module's entry point: starts the page.
-#[wasm_bindgen(start)]
-pub fn start() {
-    // wgpu's and eframe's warnings in the browser's console.
-    let _ = eframe::WebLogger::init(log::LevelFilter::Warn);
+/// The page's entry point (`index.html` calls it after loading the module): starts the
+/// viewer in the page's first `<canvas>` on what the address asks for.
+#[wasm_bindgen(js_name = startPage)]
+pub fn start_page() {
+    log_to_console();
     wasm_bindgen_futures::spawn_local(async {
         if let Err(e) = run().await {
             banner(&format!("pbvr could not start: {e}"));
         }
     });
+}
+
+/// wgpu's and eframe's warnings in the browser's console (once per module).
+pub(crate) fn log_to_console() {
+    let _ = eframe::WebLogger::init(log::LevelFilter::Warn);
 }

@@ -13,6 +13,7 @@ mod num;
 pub(crate) mod raw;
 mod vtu;
 mod vtu_write;
+pub mod wire;
 
 pub use raw::cell_type_name;
 pub use vtu_write::write_vtu;

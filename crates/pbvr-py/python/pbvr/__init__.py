@@ -60,6 +60,7 @@ __all__ = [
     "render",
     "render_scene",
     "render_series",
+    "show",
     "to_pyvista",
     "__version__",
 ]
@@ -258,6 +259,23 @@ def compare(a, b):
     if m["psnr"] == "inf":
         m["psnr"] = float("inf")
     return m
+
+
+def show(obj, scene=None, backend="auto", **kwargs):
+    """Show ``obj`` in a notebook's output cell with the interactive viewer, drawn by the
+    notebook browser's GPU (WebGPU) or its CPU; returns the widget (``pbvr.Viewer``:
+    ``scene``, ``picture()``, ``status``). See ``pbvr._widget.show`` and docs/python.md."""
+    from ._widget import show as _show
+
+    return _show(obj, scene, backend, **kwargs)
+
+
+def __getattr__(name):
+    if name == "Viewer":
+        from ._widget import Viewer
+
+        return Viewer
+    raise AttributeError(f"module 'pbvr' has no attribute {name!r}")
 
 
 def _as_mesh(mesh):

@@ -255,6 +255,34 @@ impl ViewerApp {
         }
     }
 
+    /// Shows the scene `text` (a scene file's text; its `mesh` is ignored: the volume shown
+    /// stays) in place of the one shown: a host that sets the scene from outside (the notebook
+    /// widget's `widget.scene = …`, docs/python.md). Blocks the text leaves out take the
+    /// mesh's defaults. On an error the view is unchanged and the error is shown and returned.
+    pub fn apply_scene_text(&mut self, text: &str) -> Result<()> {
+        let r = (|| -> Result<()> {
+            let spec = pbvr_core::scene::SceneSpec::parse(text, Path::new(""))?;
+            let mut v = self.session.volumes()[self.session.current()].clone();
+            crate::session::derive_volume(&mut v, &spec.derived_fields)?;
+            let (mut scene, _) = spec.complete(&v.mesh, v.mesh.tets.len(), None)?;
+            scene.mesh = v.path.clone();
+            self.session.reopen(vec![v], scene)
+        })();
+        match &r {
+            Ok(()) => {
+                self.error = None;
+                self.status = String::new();
+                self.histogram_key = (usize::MAX, String::new());
+            }
+            Err(e) => {
+                self.status = format!("scene refused: {e:#}");
+                self.error = Some(format!("scene refused: {e:#}"));
+            }
+        }
+        self.wake();
+        r
+    }
+
     /// Opens files given as bytes (name, contents) at the next frame: a mesh, a `.pvd`
     /// series with its members, or several meshes to switch between ([`crate::open_files`]).
     pub fn open_files(&mut self, files: Vec<(PathBuf, Vec<u8>)>) {
