@@ -78,38 +78,9 @@ echo "== cargo test"
 cargo test --workspace --features pbvr-cli/mpi --locked
 echo "== disk after cargo test: target $(du -sh "${CARGO_TARGET_DIR:-target}" 2>/dev/null | cut -f1), free $(df -h . | awk 'NR==2 {print $4}')"
 
-# Python bindings (crates/pbvr-py): a git-ignored virtual environment with what the tests
-# need (installed only when missing), the extension built once (dev profile, as the
-# workspace builds; into the same target folder) and installed in place, then pytest.
-# pytest's own exit codes fail the script, 5 (no tests collected) included.
-echo "== python bindings"
-TARGET="${CARGO_TARGET_DIR:-target}"
-VENV="${PBVR_VENV:-$TARGET/venv}"
-PY="${PYTHON:-python3}"
-if [ ! -x "$VENV/bin/python" ]; then
-    "$PY" -m venv "$VENV"
-fi
-if ! "$VENV/bin/python" -c "import maturin, numpy, pytest, pyvista, meshio, PIL" >/dev/null 2>&1; then
-    "$VENV/bin/python" -m pip install --quiet --upgrade pip
-    "$VENV/bin/python" -m pip install --quiet maturin numpy pytest pyvista meshio pillow
-fi
-VIRTUAL_ENV="$(cd "$VENV" && pwd)" PATH="$(cd "$VENV" && pwd)/bin:$PATH" \
-    "$VENV/bin/maturin" develop --locked --quiet -m crates/pbvr-py/Cargo.toml
-# The CLI the equal-pixel tests compare with: cargo test built it into the target's debug folder.
-if [ ! -x "$TARGET/debug/pbvr" ]; then
-    cargo build -p pbvr-cli --locked
-fi
-set +e
-PBVR_CLI="$TARGET/debug/pbvr" "$VENV/bin/python" -m pytest crates/pbvr-py/tests -q
-rc=$?
-set -e
-if [ "$rc" -ne 0 ]; then
-    echo "scripts/test.sh: pytest failed (exit $rc; 5 means no tests were collected)" >&2
-    exit "$rc"
-fi
-
 # The web page (crates/pbvr-web, docs/web.md): built by the README's command, linted for its
 # target, then driven in headless Chromium (Debian's, by puppeteer-core from npm).
+TARGET="${CARGO_TARGET_DIR:-target}"
 echo "== web page: scripts/web.sh"
 bash scripts/web.sh
 echo "== cargo clippy (wasm32: the page's crates)"
@@ -133,6 +104,37 @@ fi
 echo "== browser tests (headless Chromium: WebGPU on SwiftShader, the CPU fallback)"
 node "$WEBTEST/browser.mjs" "$TARGET/web" ../shared/datasets "$TARGET/debug/pbvr" "$WEBTEST/out"
 echo "== disk: target $(du -sh "$TARGET" 2>/dev/null | cut -f1), free $(df -h . | awk 'NR==2 {print $4}')"
+
+# Python bindings (crates/pbvr-py): a git-ignored virtual environment with what the tests
+# need (installed only when missing), the extension built once (dev profile, as the
+# workspace builds; into the same target folder; with the web module scripts/web.sh built
+# above, for the notebook widget) and installed in place, then pytest — the notebook's
+# end-to-end test drives JupyterLab with the browser tests' Chromium and puppeteer-core.
+# pytest's own exit codes fail the script, 5 (no tests collected) included.
+echo "== python bindings"
+VENV="${PBVR_VENV:-$TARGET/venv}"
+PY="${PYTHON:-python3}"
+if [ ! -x "$VENV/bin/python" ]; then
+    "$PY" -m venv "$VENV"
+fi
+if ! "$VENV/bin/python" -c "import maturin, numpy, pytest, pyvista, meshio, PIL, anywidget, jupyterlab" >/dev/null 2>&1; then
+    "$VENV/bin/python" -m pip install --quiet --upgrade pip
+    "$VENV/bin/python" -m pip install --quiet maturin numpy pytest pyvista meshio pillow anywidget jupyterlab
+fi
+VIRTUAL_ENV="$(cd "$VENV" && pwd)" PATH="$(cd "$VENV" && pwd)/bin:$PATH" \
+    "$VENV/bin/maturin" develop --locked --quiet -m crates/pbvr-py/Cargo.toml
+# The CLI the equal-pixel tests compare with: cargo test built it into the target's debug folder.
+if [ ! -x "$TARGET/debug/pbvr" ]; then
+    cargo build -p pbvr-cli --locked
+fi
+set +e
+PBVR_NODE_CACHE="$WEBTEST" PBVR_CLI="$TARGET/debug/pbvr" "$VENV/bin/python" -m pytest crates/pbvr-py/tests -q
+rc=$?
+set -e
+if [ "$rc" -ne 0 ]; then
+    echo "scripts/test.sh: pytest failed (exit $rc; 5 means no tests were collected)" >&2
+    exit "$rc"
+fi
 
 # Coverage-guided fuzzing (docs/reliability.md): every target 30 s, so that a reader that
 # crashes at once on a mutated fixture fails CI (installs cargo-fuzz and nightly when missing).

@@ -104,6 +104,9 @@ class Mesh:
 class Image:
     """A rendered picture."""
 
+    def __init__(self, array: npt.NDArray[np.uint8]) -> None:
+        """A picture of a (height, width, 3) uint8 array, row 0 at the top; stats empty."""
+
     @property
     def array(self) -> npt.NDArray[np.uint8]:
         """(height, width, 3) uint8, row 0 at the top."""
@@ -253,3 +256,31 @@ def from_meshio(m: Any) -> Mesh:
 
 def default_threads() -> int:
     """Worker threads used when threads is not given."""
+
+class Viewer:
+    """The notebook widget `show` returns (an anywidget.AnyWidget)."""
+
+    status: dict[str, Any]
+    height: int
+    bytes_sent: int
+    @property
+    def mesh(self) -> Mesh:
+        """The mesh shown."""
+    @property
+    def scene(self) -> Scene:
+        """The scene shown (camera and transfer function as the user left them)."""
+    @scene.setter
+    def scene(self, value: Union[Scene, PathLike]) -> None: ...
+    def picture(self) -> Image:
+        """The latest picture the view showed at rest."""
+
+def show(
+    obj: Any,
+    scene: Optional[Union[Scene, PathLike]] = None,
+    backend: str = "auto",
+    *,
+    height: int = 600,
+    budget_ms: Optional[float] = None,
+    **overrides: Any,
+) -> Viewer:
+    """The interactive viewer in a notebook's output cell, drawn by the browser."""
