@@ -972,28 +972,44 @@ fn _render_scene(
     render_scene_of(py, m, s, method, backend, threads)
 }
 
-/// _complete_scene(mesh, scene=None, ...): the whole scene `pbvr render` would draw of `mesh`
-/// for `scene` (a `Scene`, a scene file, or None: the mesh's defaults) with the CLI's
+/// The overrides of a keyword dict (`pbvr.render_scene`'s names, checked by the Python side's
+/// `_overrides`; a value of the wrong type raises TypeError).
+fn overrides_of(kw: Option<&Bound<'_, pyo3::types::PyDict>>) -> PyResult<Overrides> {
+    fn get<'py, T: FromPyObjectOwned<'py>>(
+        kw: Option<&Bound<'py, pyo3::types::PyDict>>,
+        k: &str,
+    ) -> PyResult<Option<T>> {
+        match kw.map(|d| d.get_item(k)).transpose()?.flatten() {
+            Some(v) if !v.is_none() => Ok(Some(v.extract().map_err(Into::into)?)),
+            _ => Ok(None),
+        }
+    }
+    let mode: Option<String> = get(kw, "mode")?;
+    overrides(
+        mode.as_deref(),
+        get(kw, "particles")?,
+        get(kw, "subpixel_level")?,
+        get(kw, "ensembles")?,
+        get(kw, "seed")?,
+        get(kw, "layers")?,
+        get(kw, "size")?,
+        get(kw, "depth_enhancement")?,
+        get(kw, "shade")?,
+    )
+}
+
+/// _complete_scene(mesh, scene=None, **overrides): the whole scene `pbvr render` would draw of
+/// `mesh` for `scene` (a `Scene`, a scene file, or None: the mesh's defaults) with the CLI's
 /// overrides — what `pbvr.show` hands the widget.
 #[pyfunction]
-#[pyo3(signature = (mesh, scene=None, mode=None, particles=None, subpixel_level=None, ensembles=None, seed=None,
-    layers=None, size=None, depth_enhancement=None, shade=None))]
-#[allow(clippy::too_many_arguments)]
+#[pyo3(signature = (mesh, scene=None, **kw))]
 fn _complete_scene(
     py: Python<'_>,
     mesh: &Mesh,
     scene: Option<&Bound<'_, PyAny>>,
-    mode: Option<&str>,
-    particles: Option<u64>,
-    subpixel_level: Option<u32>,
-    ensembles: Option<u32>,
-    seed: Option<u32>,
-    layers: Option<u32>,
-    size: Option<(u32, u32)>,
-    depth_enhancement: Option<bool>,
-    shade: Option<bool>,
+    kw: Option<&Bound<'_, pyo3::types::PyDict>>,
 ) -> PyResult<PyScene> {
-    let o = overrides(mode, particles, subpixel_level, ensembles, seed, layers, size, depth_enhancement, shade)?;
+    let o = overrides_of(kw)?;
     let mut spec = match scene {
         Some(s) => spec_of(py, s)?,
         None => SceneSpec::parse("{}", Path::new(".")).map_err(err)?,
