@@ -4,10 +4,12 @@ Starts JupyterLab on 127.0.0.1 (this venv's, with ``--expose-app-in-browser``), 
 notebook whose first cell shows rfa.vtu with ``pbvr.show`` and whose second saves
 ``widget.picture()`` and ``widget.scene``; ``notebook_driver.mjs`` (puppeteer-core driving
 Debian's Chromium with the web page's WebGPU flags: SwiftShader) runs the first cell, waits for
-the widget's picture at rest (16 ensembles), then runs the second. The picture must be
-``pbvr render`` of the saved scene on >= 99 % of pixels within 2/255 — on WebGPU, and on the
-CPU fallback (``backend="cpu"``). Also checked: the synced state stays under 256 KiB and the
-mesh's bytes are the arrays' bytes.
+the widget's picture at rest (16 ensembles), then runs the second (it saves ``w.picture()`` and
+``w.scene``, then sets ``w.scene`` from Python: the camera twice as far) and, once the new view
+rests, the third (it saves them again). Each picture must be ``pbvr render`` of its saved scene
+on >= 99 % of pixels within 2/255 — on WebGPU, and on the CPU fallback (``backend="cpu"``) — and
+the second scene must carry the camera Python set. Also checked: the synced state stays under
+256 KiB and the mesh's bytes are the arrays' bytes.
 
 Needs (fails, never skips, without them): JupyterLab in this venv, ``chromium`` (or
 ``CHROMIUM``), ``node`` and ``npm``; puppeteer-core is installed from npm into a cache folder
@@ -114,15 +116,25 @@ def _notebook(path, out, backend):
         "import pbvr\n"
         f"w = pbvr.show({str(RFA)!r}, backend={backend!r}, size=(400, 300))\n"
         "w",
+        # The picture and scene shown; then a scene set from Python: the camera twice as far.
         "import json\n"
         f"out = {str(out)!r}\n"
-        "w.picture().save(out + '/picture.png')\n"
-        "w.scene.save(out + '/scene.json')\n"
+        "w.picture().save(out + '/picture_a.png')\n"
+        "w.scene.save(out + '/scene_a.json')\n"
+        "s = w.scene\n"
+        "c = s.camera\n"
+        "c['position'] = [f + 2 * (p - f) for p, f in zip(c['position'], c['focal_point'])]\n"
+        "s.camera = c\n"
+        "w.scene = s\n"
+        "json.dump(c['position'], open(out + '/position_set.json', 'w'))\n"
+        "open(out + '/done1', 'w').write('ok')",
+        "w.picture().save(out + '/picture_b.png')\n"
+        "w.scene.save(out + '/scene_b.json')\n"
         "state = w.get_state()\n"
         "info = {'status': w.status, 'bytes_sent': w.bytes_sent, 'state_bytes': len(json.dumps(state, default=str)),\n"
         "        'mesh_bytes': sum(len(b) for b in w.mesh._wire()[1])}\n"
         "open(out + '/info.json', 'w').write(json.dumps(info))\n"
-        "open(out + '/done', 'w').write('ok')",
+        "open(out + '/done2', 'w').write('ok')",
     ]
     nb = {
         "nbformat": 4, "nbformat_minor": 5,
@@ -160,12 +172,21 @@ def test_show_in_jupyterlab_matches_pbvr_render(lab, tmp_path, backend, browser_
     arrays = mesh.n_points * 12 + mesh.n_tetrahedra * 16 + sum(
         (mesh.n_points if f["location"] == "point" else mesh.n_tetrahedra) * f["components"] * 4 for f in mesh.fields)
     assert info["mesh_bytes"] == arrays
-    # The picture is `pbvr render` of the scene it came with.
-    ref = out / "ref.png"
-    cli("render", out / "scene.json", "-o", ref, "--backend", "cpu")
-    m = pbvr.compare(str(out / "picture.png"), str(ref))
-    print(json.dumps({"backend": backend, "drive": drive, "compare": m, "info": info}))
-    assert m["within_2"] >= 0.99, m
+    # Each picture is `pbvr render` of the scene it came with.
+    metrics = {}
+    for k in ("a", "b"):
+        ref = out / f"ref_{k}.png"
+        cli("render", out / f"scene_{k}.json", "-o", ref, "--backend", "cpu")
+        metrics[k] = pbvr.compare(str(out / f"picture_{k}.png"), str(ref))
+    print(json.dumps({"backend": backend, "drive": drive, "compare": metrics, "info": info}))
+    for k, m in metrics.items():
+        assert m["within_2"] >= 0.99, (k, m)
+    # The scene set from Python is the one shown: its camera came back, and the view changed.
+    set_pos = json.loads((out / "position_set.json").read_text())
+    got = pbvr.Scene.load(str(out / "scene_b.json")).camera["position"]
+    assert max(abs(a - b) for a, b in zip(got, set_pos)) <= 1e-9 * max(map(abs, set_pos)), (got, set_pos)
+    ab = pbvr.compare(str(out / "picture_a.png"), str(out / "picture_b.png"))
+    assert ab["within_2"] < 0.9, ab
     keep = os.environ.get("PBVR_NOTEBOOK_OUT")
     if keep:
         pathlib.Path(keep).mkdir(parents=True, exist_ok=True)

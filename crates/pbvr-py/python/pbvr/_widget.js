@@ -106,7 +106,11 @@ async function render({ model, el: host }) {
     const text = model.get("_scene");
     if (!handle || !text || text === lastScene) return;
     lastScene = text;
-    try { handle.applyScene(text); } catch (e) { say("scene refused: " + e); }
+    try {
+      handle.applyScene(text);
+      // The pictures sent before this scene was shown (tests wait for a later one).
+      box.dataset.applied = String(pictures);
+    } catch (e) { say("scene refused: " + e); }
   };
 
   model.on("msg:custom", onMessage);

@@ -266,6 +266,14 @@ impl ViewerApp {
             crate::session::derive_volume(&mut v, &spec.derived_fields)?;
             let (mut scene, _) = spec.complete(&v.mesh, v.mesh.tets.len(), None)?;
             scene.mesh = v.path.clone();
+            // A scene of the shown picture's size (the view's render scale applied: what
+            // `scene_text` writes) keeps the view's own size, so a scene read back and set again
+            // does not shrink by the scale each time.
+            let shown = self.session.rest_scene().camera;
+            let target = &self.session.scene.camera;
+            if (scene.camera.width, scene.camera.height) == (shown.width, shown.height) {
+                scene.camera = crate::with_image_size(&scene.camera, target.width, target.height)?;
+            }
             self.session.reopen(vec![v], scene)
         })();
         match &r {
