@@ -6,7 +6,7 @@
 //  - a left-drag on the canvas moves the camera (the picture changes, and still matches);
 //  - with WebGPU switched off in the browser, the page falls back to the CPU: the same comparison;
 //  - a broken file gives an error in status() and the page, and a good file loads after it;
-//  - a .pvd series loads with its members.
+//  - a .pvd series loads with its members; an ImageData (.vti) loads and matches pbvr render.
 // Usage: node browser.mjs SITE_DIR DATASETS_DIR PBVR_BINARY OUT_DIR
 import puppeteer from 'puppeteer-core';
 import http from 'node:http';
@@ -27,7 +27,27 @@ const SIZE = '360x240';
 // of our own at /test/.
 const testFiles = {
   'broken.vtu': Buffer.from('<VTKFile type="UnstructuredGrid"><UnstructuredGrid><Piece NumberOfPoints="4"'),
+  'blob.vti': Buffer.from(imageData()),
 };
+// A small ImageData (.vti, ASCII) of a Gaussian blob: 9 x 8 x 7 points, uneven spacing and an
+// origin off zero; the CLI renders the same file, written beside the pictures.
+function imageData() {
+  const [nx, ny, nz] = [9, 8, 7], sp = [0.5, 0.4, 0.3], org = [1, -2, 0.5];
+  const v = [];
+  for (let k = 0; k < nz; k++) for (let j = 0; j < ny; j++) for (let i = 0; i < nx; i++) {
+    const d = [(i - 4) / 4, (j - 3.5) / 3.5, (k - 3) / 3];
+    v.push(Math.exp(-2 * (d[0] ** 2 + d[1] ** 2 + d[2] ** 2)).toFixed(6));
+  }
+  const ext = `0 ${nx - 1} 0 ${ny - 1} 0 ${nz - 1}`;
+  return `<?xml version="1.0"?>
+<VTKFile type="ImageData" version="1.0" byte_order="LittleEndian">
+<ImageData WholeExtent="${ext}" Origin="${org.join(' ')}" Spacing="${sp.join(' ')}">
+<Piece Extent="${ext}"><PointData Scalars="density">
+<DataArray type="Float32" Name="density" format="ascii">${v.join(' ')}</DataArray>
+</PointData><CellData></CellData></Piece></ImageData></VTKFile>
+`;
+}
+fs.writeFileSync(path.join(outDir, 'blob.vti'), testFiles['blob.vti']);
 // The repository's LZMA-compressed meshes (made by VTK through PyVista; run from the
 // repository root, as scripts/test.sh does), served at /lzma/.
 const lzmaDir = path.resolve('crates/pbvr-core/tests/data/pyvista');
@@ -106,7 +126,9 @@ async function matchesRender(page, name) {
   const sceneText = await page.evaluate(() => window.pbvr.saveScene());
   const scene = JSON.parse(sceneText);
   const mesh = scene.mesh;
-  scene.mesh = mesh.startsWith('lzma/') ? path.join(lzmaDir, mesh.slice(5)) : path.resolve(datasets, mesh.replace(/^data\//, ''));
+  scene.mesh = mesh.startsWith('lzma/') ? path.join(lzmaDir, mesh.slice(5))
+    : mesh.startsWith('test/') ? path.resolve(outDir, mesh.slice(5))
+    : path.resolve(datasets, mesh.replace(/^data\//, ''));
   const sceneFile = path.join(outDir, `${name}.json`);
   fs.writeFileSync(sceneFile, JSON.stringify(scene, null, 1));
   const ref = path.join(outDir, `${name}_render.png`);
@@ -197,6 +219,16 @@ const rfa = `mesh=data/rfa.vtu&size=${SIZE}`;
     if (r === null) {
       await atRest(page, s0.frames, f);
       await matchesRender(page, f.replace('.vtu', ''));
+    }
+  }
+  // A structured grid (ImageData, .vti): its voxels as the desktop splits them.
+  {
+    const s0 = await status(page);
+    const r = await page.evaluate(async () => { try { await window.pbvr.loadUrl('test/blob.vti'); return null; } catch (e) { return String(e); } });
+    check(r === null, `loads blob.vti${r ? ': ' + r : ''}`);
+    if (r === null) {
+      await atRest(page, s0.frames, 'blob.vti');
+      await matchesRender(page, 'blob_vti');
     }
   }
   // Every other encoding and format the desktop reads.
