@@ -54,6 +54,22 @@ fn bench_json_has_every_key() {
     let splatted = v["roofline"]["splat_only_particles"].as_f64().unwrap();
     let ensembles = v["settings"]["ensembles"].as_f64().unwrap();
     assert!((splatted - drawn).abs() <= ensembles + 0.5, "roofline splats {splatted}, the frame drew {drawn}");
+    // The one-particle-per-subpixel floor: W·l × H·l × ensembles particles, at the rates the
+    // roofline measured alone, with its clear and resolve.
+    let o = &v["roofline"]["one_per_subpixel"];
+    let set0 = &v["settings"];
+    let l = set0["subpixel_level"].as_f64().unwrap();
+    let (iw, ih) = (set0["image"][0].as_f64().unwrap(), set0["image"][1].as_f64().unwrap());
+    let want = iw * l * ih * l * ensembles;
+    assert_eq!(o["particles"].as_f64().unwrap(), want, "one_per_subpixel.particles");
+    let r = &v["roofline"];
+    let ms = parts["clear"].as_f64().unwrap()
+        + parts["resolve"].as_f64().unwrap()
+        + 1e3 * want / r["generate_only_per_s"].as_f64().unwrap()
+        + 1e3 * want / r["splat_only_per_s"].as_f64().unwrap();
+    let got = o["ms"].as_f64().unwrap();
+    assert!((got - ms).abs() <= 1e-9 * ms, "one_per_subpixel.ms {got}, recomputed {ms}");
+    assert!((o["frame_over_floor"].as_f64().unwrap() - frame / got).abs() <= 1e-9 * frame / got);
     assert_eq!(v["splat_kernels"]["identical"], true);
     assert_eq!(v["splat_kernels"]["pipeline"], "atomic", "the pipeline's default kernel");
     assert_eq!(v["splat_kernels"]["pipeline_per_s"], v["splat_kernels"]["atomic_per_s"]);

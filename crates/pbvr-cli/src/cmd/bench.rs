@@ -146,6 +146,14 @@ fn measure(a: &Args, scene: &Scene, mesh: &pbvr_core::Mesh, kind: SplatKind, loa
         drop(frame);
         let k = bench::splat_kernels(w, h, 12_000_000, kind)?;
         let parts = roof.parts_ms;
+        // The floor of any frame that leaves no subpixel empty (an opaque view): one particle
+        // per subpixel per ensemble, generated and splatted at this run's rates measured alone,
+        // with the buffer cleared and resolved as the frame does.
+        let floor_particles = w as f64 * h as f64 * ensembles.max(1) as f64;
+        let floor_ms = parts.clear
+            + parts.resolve
+            + 1e3 * floor_particles / roof.generate_only_per_s.max(1e-9)
+            + 1e3 * floor_particles / roof.splat_only_per_s.max(1e-9);
         (
             json!({
                 "fraction": parts.total() / frame_med.max(1e-9),
@@ -157,6 +165,11 @@ fn measure(a: &Args, scene: &Scene, mesh: &pbvr_core::Mesh, kind: SplatKind, loa
                 "splat_only_particles": roof.splat_only_particles,
                 "precomputed_particles": roof.precomputed,
                 "checksum": roof.checksum,
+                "one_per_subpixel": {
+                    "particles": floor_particles,
+                    "ms": floor_ms,
+                    "frame_over_floor": frame_med / floor_ms.max(1e-9),
+                },
             }),
             serde_json::to_value(k)?,
         )
@@ -285,6 +298,13 @@ fn print_summary(v: &Value) {
             f(&r["splat_only_per_s"]) / 1e6,
             f(&r["splat_only_particles"]),
             f(&r["generate_only_per_s"]) / 1e6
+        );
+        let o = &r["one_per_subpixel"];
+        println!(
+            "  one particle per subpixel per ensemble ({:.0}), generated and splatted alone: {:.2} ms; the frame is {:.2}x that",
+            f(&o["particles"]),
+            f(&o["ms"]),
+            f(&o["frame_over_floor"])
         );
         let k = &v["splat_kernels"];
         println!(
