@@ -43,7 +43,7 @@ def test_ready_sends_the_module_then_the_mesh_as_its_arrays(rfa):
     assert wasm[:4] == b"\0asm"
     # The buffers are the mesh's arrays, read independently through the public API.
     m = pbvr.read(str(rfa))
-    header = json.loads(mesh_msg["header"])
+    [header] = [json.loads(h) for h in json.loads(mesh_msg["headers"])]
     assert header["points"] == m.n_points and header["tetrahedra"] == m.n_tetrahedra
     assert header["cells_in"] == m.n_cells_in
     np.testing.assert_array_equal(np.frombuffer(buffers[0], "<f4").reshape(-1, 3), m.points)
@@ -54,7 +54,7 @@ def test_ready_sends_the_module_then_the_mesh_as_its_arrays(rfa):
     assert sum(map(len, buffers)) == w.bytes_sent - len(wasm)
     # The options: the file's absolute path (the saved scene's mesh), the whole scene.
     o = mesh_msg["options"]
-    assert o["name"] == str(rfa.resolve()) and o["backend"] == "auto"
+    assert o["volumes"] == [{"name": str(rfa.resolve()), "time": 0.0}] and o["backend"] == "auto"
     scene = pbvr.Scene.parse(o["scene"], ".")
     assert (scene.image["width"], scene.image["height"]) == (320, 240)
     assert scene.pbvr["particles"] == 200_000
@@ -62,6 +62,30 @@ def test_ready_sends_the_module_then_the_mesh_as_its_arrays(rfa):
     sent.clear()
     _ready(w, have=[digest])
     assert [c["type"] for c, _ in sent] == ["mesh"]
+
+
+def test_a_series_sends_every_step(shared):
+    pvd = shared / "datasets" / "fixtures" / "cube_series.pvd"
+    w = pbvr.show(str(pvd))
+    sent = _capture(w)
+    _ready(w, have=[pbvr._pbvr._web_module()[2]])
+    [(msg, buffers)] = sent
+    headers = [json.loads(h) for h in json.loads(msg["headers"])]
+    steps = pbvr.read(str(pvd)).report["series"]
+    assert msg["options"]["volumes"] == [{"name": p, "time": t} for t, p in steps]
+    assert len(headers) == 3
+    # Each step's buffers follow the last's: points, tetrahedra, then its fields.
+    at = 0
+    for (t, path), h in zip(steps, headers):
+        m = pbvr.read(path)
+        assert (h["points"], h["tetrahedra"]) == (m.n_points, m.n_tetrahedra)
+        np.testing.assert_array_equal(np.frombuffer(buffers[at], "<f4").reshape(-1, 3), m.points)
+        np.testing.assert_array_equal(np.frombuffer(buffers[at + 1], "<u4").reshape(-1, 4), m.tetrahedra)
+        for k, f in enumerate(m.fields):
+            np.testing.assert_array_equal(np.frombuffer(buffers[at + 2 + k], "<f4"), m.field(f["name"]).ravel())
+        at += 2 + len(m.fields)
+    assert at == len(buffers)
+    assert w.scene.mesh == steps[0][1] and len(w.volumes) == 3
 
 
 def test_synced_state_is_small_and_carries_no_mesh(rfa):

@@ -7,8 +7,9 @@ Debian's Chromium with the web page's WebGPU flags: SwiftShader) runs the first 
 the widget's picture at rest (16 ensembles), then runs the second (it saves ``w.picture()`` and
 ``w.scene``, then sets ``w.scene`` from Python: the camera twice as far) and, once the new view
 rests, the third (it saves them again). Each picture must be ``pbvr render`` of its saved scene
-on >= 99 % of pixels within 2/255 — on WebGPU, and on the CPU fallback (``backend="cpu"``) — and
-the second scene must carry the camera Python set. Also checked: the synced state stays under
+on >= 99 % of pixels within 2/255 — on WebGPU, on the CPU fallback (``backend="cpu"``), and for a
+``.pvd`` series (every step sent: the page holds 3 volumes) — and the second scene must carry the
+camera Python set. Also checked: the synced state stays under
 256 KiB and the mesh's bytes are the arrays' bytes.
 
 Needs (fails, never skips, without them): JupyterLab in this venv, ``chromium`` (or
@@ -35,6 +36,7 @@ HERE = pathlib.Path(__file__).resolve().parent
 REPO = HERE.parents[2]
 DATASETS = REPO.parent / "shared" / "datasets"
 RFA = DATASETS / "rfa.vtu"
+SERIES = DATASETS / "fixtures" / "cube_series.pvd"
 PACKAGE_JSON = REPO / "crates" / "pbvr-web" / "tests" / "package.json"
 
 
@@ -111,10 +113,10 @@ def lab(tmp_path_factory):
     log.close()
 
 
-def _notebook(path, out, backend):
+def _notebook(path, out, backend, mesh):
     cells = [
         "import pbvr\n"
-        f"w = pbvr.show({str(RFA)!r}, backend={backend!r}, size=(400, 300))\n"
+        f"w = pbvr.show({str(mesh)!r}, backend={backend!r}, size=(400, 300))\n"
         "w",
         # The picture and scene shown; then a scene set from Python: the camera twice as far.
         "import json\n"
@@ -145,17 +147,23 @@ def _notebook(path, out, backend):
     path.write_text(json.dumps(nb))
 
 
-@pytest.mark.parametrize("backend,browser_gpu,expect", [("auto", "webgpu", "webgpu"), ("cpu", "webgpu", "cpu")])
-def test_show_in_jupyterlab_matches_pbvr_render(lab, tmp_path, backend, browser_gpu, expect, cli):
-    assert RFA.exists(), f"{RFA} missing"
+@pytest.mark.parametrize(
+    "backend,mesh_path,expect,volumes",
+    [("auto", RFA, "webgpu", 1), ("cpu", RFA, "cpu", 1), ("cpu", SERIES, "cpu", 3)],
+    ids=["webgpu", "cpu", "series"],
+)
+def test_show_in_jupyterlab_matches_pbvr_render(lab, tmp_path, backend, mesh_path, expect, volumes, cli):
+    assert mesh_path.exists(), f"{mesh_path} missing"
+    browser_gpu = "webgpu"
     chromium = _chromium()
     driver = _driver()
     out = tmp_path / "out"
     out.mkdir()
-    name = f"show_{backend}.ipynb"
-    _notebook(lab["root"] / name, out, backend)
+    label = f"{backend}_{mesh_path.stem}"
+    name = f"show_{label}.ipynb"
+    _notebook(lab["root"] / name, out, backend, mesh_path)
     # A workspace of its own, reset: only this notebook open.
-    url = f"{lab['base']}/lab/workspaces/{backend}/tree/{name}?reset&token={lab['token']}"
+    url = f"{lab['base']}/lab/workspaces/{label}/tree/{name}?reset&token={lab['token']}"
     env = dict(os.environ, CHROMIUM=chromium)
     r = subprocess.run(["node", str(driver), url, str(out), "16", browser_gpu], env=env,
                        capture_output=True, text=True, timeout=900)
@@ -168,7 +176,9 @@ def test_show_in_jupyterlab_matches_pbvr_render(lab, tmp_path, backend, browser_
     assert info["status"]["error"] is None, info["status"]
     # What travels: the synced state is small whatever the mesh; the mesh is its arrays' bytes.
     assert info["state_bytes"] < 256 * 1024, info["state_bytes"]
-    mesh = pbvr.read(str(RFA))
+    # A series sends every step; its viewer holds them all.
+    assert drive["widget"].get("volumes") == str(volumes), drive["widget"]
+    mesh = pbvr.read(str(mesh_path))
     arrays = mesh.n_points * 12 + mesh.n_tetrahedra * 16 + sum(
         (mesh.n_points if f["location"] == "point" else mesh.n_tetrahedra) * f["components"] * 4 for f in mesh.fields)
     assert info["mesh_bytes"] == arrays
@@ -190,4 +200,4 @@ def test_show_in_jupyterlab_matches_pbvr_render(lab, tmp_path, backend, browser_
     keep = os.environ.get("PBVR_NOTEBOOK_OUT")
     if keep:
         pathlib.Path(keep).mkdir(parents=True, exist_ok=True)
-        shutil.copy(out / "widget.png", pathlib.Path(keep) / f"widget_{backend}.png")
+        shutil.copy(out / "widget.png", pathlib.Path(keep) / f"widget_{label}.png")

@@ -142,9 +142,9 @@ fn demo() -> Result<(Volume, pbvr_core::Scene), String> {
     Ok((Volume { mesh: Arc::new(mesh), path: Some(path), time: 0.0 }, scene))
 }
 
-/// The first volume, its scene, the series members still to load, and a load error (the
-/// page then starts on the demo and shows it).
-pub(crate) type First = (Volume, pbvr_core::Scene, Vec<(f64, PathBuf, Vec<u8>)>, Option<String>);
+/// The first volumes (one, or a series' steps given at once), the first one's scene, the series
+/// members still to load, and a load error (the page then starts on the demo and shows it).
+pub(crate) type First = (Vec<Volume>, pbvr_core::Scene, Vec<(f64, PathBuf, Vec<u8>)>, Option<String>);
 
 async fn first_volume(q: &Query) -> Result<First, String> {
     let (v, mut s, rest, e) = first_volume_unsized(q).await?;
@@ -157,7 +157,7 @@ async fn first_volume(q: &Query) -> Result<First, String> {
 async fn first_volume_unsized(q: &Query) -> Result<First, String> {
     let Some(url) = &q.mesh else {
         let (v, s) = demo()?;
-        return Ok((v, s, Vec::new(), None));
+        return Ok((vec![v], s, Vec::new(), None));
     };
     let opened = async {
         let files = fetch::files(url).await?;
@@ -175,10 +175,10 @@ async fn first_volume_unsized(q: &Query) -> Result<First, String> {
         Ok::<_, String>((v, scene, rest))
     };
     match opened.await {
-        Ok((v, s, rest)) => Ok((v, s, rest, None)),
+        Ok((v, s, rest)) => Ok((vec![v], s, rest, None)),
         Err(e) => {
             let (v, s) = demo()?;
-            Ok((v, s, Vec::new(), Some(e)))
+            Ok((vec![v], s, Vec::new(), Some(e)))
         }
     }
 }
@@ -224,7 +224,7 @@ async fn start_on(
     notice: Option<String>,
     size: Option<(u32, u32)>,
 ) -> Result<eframe::WebRunner, JsValue> {
-    let (volume, scene, rest, error) = first;
+    let (volumes, scene, rest, error) = first;
     let runner = eframe::WebRunner::new();
     let save: pbvr_viewer::app::SaveFn =
         Arc::new(|path, bytes| fetch::download(path, bytes).map_err(anyhow::Error::msg));
@@ -250,7 +250,7 @@ async fn start_on(
                     },
                     Some(Drawing::Cpu) | None => (Box::new(CpuBackend::default()), notice),
                 };
-                let session = Session::new(vec![volume], scene, backend, budget).map_err(|e| format!("{e:#}"))?;
+                let session = Session::new(volumes, scene, backend, budget).map_err(|e| format!("{e:#}"))?;
                 let mut app = ViewerApp::embedded(session, save, notice, cc.egui_ctx.clone());
                 if shared {
                     app.make_resident(cc.wgpu_render_state.as_ref());

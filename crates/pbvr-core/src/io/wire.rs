@@ -77,6 +77,14 @@ pub fn encoded_bytes(points: usize, tetrahedra: usize, field_values: usize) -> u
     points * 12 + tetrahedra * 16 + field_values * 4
 }
 
+/// How many buffers the mesh of `header` travels in (points, tetrahedra, cell ids if any, one
+/// per field): where the next mesh's buffers begin when several travel together.
+pub fn buffer_count(header: &str) -> Result<usize> {
+    let h: Value = serde_json::from_str(header).map_err(|e| bad(format!("the header is not JSON: {e}")))?;
+    let fields = h.get("fields").and_then(Value::as_array).ok_or_else(|| bad("no field list".into()))?;
+    Ok(2 + usize::from(h.get("cell_ids").and_then(Value::as_bool) == Some(true)) + fields.len())
+}
+
 fn count(h: &Value, key: &str) -> Result<usize> {
     h.get(key).and_then(Value::as_u64).map(|n| n as usize).ok_or_else(|| bad(format!("no count '{key}'")))
 }
@@ -172,6 +180,7 @@ mod tests {
     fn a_mesh_survives_the_trip_bit_for_bit() {
         let m = two_tets();
         let (h, bufs) = encode(&m, 7);
+        assert_eq!(buffer_count(&h).unwrap(), bufs.len());
         let total: usize = bufs.iter().map(Vec::len).sum();
         assert_eq!(total, encoded_bytes(5, 2, 5 + 6), "no bytes beyond the arrays'");
         let refs: Vec<&[u8]> = bufs.iter().map(Vec::as_slice).collect();

@@ -3,7 +3,8 @@
 //
 // The handshake: on render it sends {type: "ready", have}; Python answers with the web module
 // ({type: "module", glue, digest} + [wasm]) unless `have` already names it, and the mesh
-// ({type: "mesh", header, options} + one buffer per array, pbvr_core::io::wire). Neither is
+// ({type: "mesh", headers, options} + one buffer per array, pbvr_core::io::wire; a series'
+// steps one after another). Neither is
 // ever a synced trait. The module's glue is imported from a blob: URL (nothing comes from the
 // network) — a fresh instance per widget, each with its one viewer. Back to Python: the
 // synced `status` (the viewer's status(), twice a second) and `_scene` (the scene of the shown
@@ -44,6 +45,7 @@ async function render({ model, el: host }) {
     box.dataset.frames = String(st.frames);
     box.dataset.backend = st.backend;
     box.dataset.rest = String(st.ensembles_at_rest);
+    try { box.dataset.volumes = String(handle.volumes()); } catch (e) { /* between frames */ }
     if (st.error) box.dataset.error = st.error; else delete box.dataset.error;
     model.set("status", st);
     // A new picture at rest: its scene and PNG to Python.
@@ -73,7 +75,10 @@ async function render({ model, el: host }) {
     model.save_changes();
   };
 
-  const onMessage = async (msg, buffers) => {
+  // Messages are handled one after another: the mesh waits for the module's compilation.
+  let queue = Promise.resolve();
+  const onMessage = (msg, buffers) => { queue = queue.then(() => handle_message(msg, buffers)); };
+  const handle_message = async (msg, buffers) => {
     try {
       if (msg.type === "module") {
         const wasm = bytesOf(buffers[0]);
@@ -88,7 +93,7 @@ async function render({ model, el: host }) {
         await mod.default({ module_or_path: m.module });
         const arrays = buffers.map(bytesOf);
         const t0 = performance.now();
-        handle = await mod.mount(canvas, JSON.stringify(msg.options), msg.header, arrays);
+        handle = await mod.mount(canvas, JSON.stringify(msg.options), msg.headers, arrays);
         box.dataset.mountMs = String(performance.now() - t0);
         if (disposed) { handle.destroy(); return; }
         timer = setInterval(poll, 500);

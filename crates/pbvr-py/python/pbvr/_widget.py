@@ -12,6 +12,7 @@ status and the height.
 
 from __future__ import annotations
 
+import json as _json
 import os
 import pathlib
 
@@ -44,12 +45,16 @@ def _field_values(mesh):
     return n
 
 
-def check_fits(mesh):
-    """Raises :class:`pbvr.RefusedError` when ``mesh`` is too large for a browser tab."""
-    need = page_bytes(mesh.n_points, mesh.n_tetrahedra, _field_values(mesh))
+def check_fits(*meshes):
+    """Raises :class:`pbvr.RefusedError` when ``meshes`` (shown together) are too large for a
+    browser tab."""
+    need = sum(page_bytes(m.n_points, m.n_tetrahedra, _field_values(m)) for m in meshes)
+    mesh = max(meshes, key=lambda m: m.n_tetrahedra)
     if need > PAGE_MEMORY_BYTES:
         raise RefusedError(
-            f"this mesh ({mesh.n_tetrahedra} tetrahedra, {mesh.n_points} points) needs about "
+            f"this mesh ({mesh.n_tetrahedra} tetrahedra, {mesh.n_points} points"
+            + (f", the largest of {len(meshes)} steps" if len(meshes) > 1 else "")
+            + f") needs about "
             f"{need / 2**30:.1f} GiB in the browser, more than the {PAGE_MEMORY_BYTES / 2**30:.0f} GiB a tab "
             "gives its wasm module: shrink it first (in PyVista: grid.clip_box(...), "
             "grid.extract_cells(ids), grid.threshold(...), or resample a region with grid.sample(...)), "
@@ -69,10 +74,11 @@ class Viewer(anywidget.AnyWidget):
     status = traitlets.Dict().tag(sync=True)
     height = traitlets.Int(600).tag(sync=True)
 
-    def __init__(self, mesh, scene, name, backend="auto", budget_ms=None, height=600):
+    def __init__(self, volumes, scene, backend="auto", budget_ms=None, height=600):
         super().__init__(height=int(height))
-        self._mesh = mesh
-        self._name = name
+        # (mesh, file name, time) per volume: one, or a series' steps.
+        self._volumes = volumes
+        self._mesh, self._name, _ = volumes[0]
         self._backend = backend
         self._budget_ms = budget_ms
         self._picture = None
@@ -99,19 +105,30 @@ class Viewer(anywidget.AnyWidget):
         glue, wasm, digest = module
         if digest not in have:
             self._send_counted({"type": "module", "glue": glue, "digest": digest}, [wasm])
-        header, buffers = self._mesh._wire()
+        headers, buffers = [], []
+        for mesh, _name, _time in self._volumes:
+            h, b = mesh._wire()
+            headers.append(h)
+            buffers.extend(b)
         options = {
-            "name": self._name,
+            "volumes": [{"name": n, "time": t} for _m, n, t in self._volumes],
             "scene": self._scene,
             "backend": self._backend,
             "budget_ms": self._budget_ms,
         }
-        self._send_counted({"type": "mesh", "digest": digest, "header": header, "options": options}, buffers)
+        content = {"type": "mesh", "digest": digest, "headers": _json.dumps(headers), "options": options}
+        self._send_counted(content, buffers)
 
     @property
     def mesh(self):
-        """The :class:`pbvr.Mesh` shown."""
+        """The :class:`pbvr.Mesh` shown first (a series' first step)."""
         return self._mesh
+
+    @property
+    def volumes(self):
+        """The meshes sent, as (mesh, file, time) per volume (several for a ``.pvd`` series,
+        whose steps the viewer's slider switches between)."""
+        return list(self._volumes)
 
     @property
     def scene(self):
@@ -144,9 +161,7 @@ class Viewer(anywidget.AnyWidget):
 
 
 def _json_string(s):
-    import json
-
-    return json.dumps(s)
+    return _json.dumps(s)
 
 
 _NO_MODULE = (
@@ -162,8 +177,9 @@ def show(obj, scene=None, backend="auto", *, height=600, budget_ms=None, **overr
     budget (``budget_ms``; default 200 ms on a software adapter or the CPU, else 60 Hz),
     refinement at rest, the transfer-function editor and field choice, as ``pbvr view``.
 
-    ``obj`` is a :class:`pbvr.Mesh`, a PyVista or meshio mesh, a mesh file's path, a scene
-    file's path or a :class:`pbvr.Scene` (its mesh is read). ``scene`` (a :class:`pbvr.Scene`
+    ``obj`` is a :class:`pbvr.Mesh`, a PyVista or meshio mesh, a mesh file's path (a ``.pvd``
+    series sends every step: the viewer's slider switches between them), a scene file's path
+    or a :class:`pbvr.Scene` (its mesh is read). ``scene`` (a :class:`pbvr.Scene`
     or a scene file) and ``overrides`` (``pbvr.render_scene``'s: mode, particles,
     subpixel_level, ensembles, seed, layers, size, depth_enhancement, shade) set what is shown
     first. Returns the :class:`Viewer` widget (display it: the last expression of a cell).
@@ -185,12 +201,20 @@ def show(obj, scene=None, backend="auto", *, height=600, budget_ms=None, **overr
     if isinstance(obj, (str, os.PathLike)):
         name = os.path.abspath(os.fspath(obj))
         mesh = read(name)
+        series = (mesh.report or {}).get("series")
+        if series:
+            # A .pvd: every step goes to the page (the viewer's slider switches between them).
+            steps = [(float(t), os.path.abspath(p)) for t, p in series]
+            volumes = [(mesh, steps[0][1], steps[0][0])] + [(read(p), p, t) for t, p in steps[1:]]
+        else:
+            volumes = [(mesh, name, 0.0)]
     else:
         mesh = _as_mesh(obj)
-        name = IN_MEMORY
-    check_fits(mesh)
+        volumes = [(mesh, IN_MEMORY, 0.0)]
+    check_fits(*(m for m, _n, _t in volumes))
+    name = volumes[0][1]
     if scene is not None and not isinstance(scene, Scene):
         scene = os.fspath(scene)
     full = _pbvr._complete_scene(mesh, scene, **overrides)
     full._set("mesh", _json_string(name))
-    return Viewer(mesh, full, name, backend=backend, budget_ms=budget_ms, height=height)
+    return Viewer(volumes, full, backend=backend, budget_ms=budget_ms, height=height)

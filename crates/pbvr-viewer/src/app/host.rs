@@ -255,14 +255,16 @@ impl ViewerApp {
         }
     }
 
-    /// Shows the scene `text` (a scene file's text; its `mesh` is ignored: the volume shown
-    /// stays) in place of the one shown: a host that sets the scene from outside (the notebook
+    /// Shows the scene `text` (a scene file's text; its `mesh` is ignored: the volumes and the
+    /// one shown stay) in place of the one shown: a host that sets the scene from outside (the notebook
     /// widget's `widget.scene = …`, docs/python.md). Blocks the text leaves out take the
     /// mesh's defaults. On an error the view is unchanged and the error is shown and returned.
     pub fn apply_scene_text(&mut self, text: &str) -> Result<()> {
         let r = (|| -> Result<()> {
             let spec = pbvr_core::scene::SceneSpec::parse(text, Path::new(""))?;
-            let mut v = self.session.volumes()[self.session.current()].clone();
+            // Every volume stays (a series' steps), the one shown stays shown.
+            let (volumes, current) = (self.session.volumes().to_vec(), self.session.current());
+            let mut v = volumes[current].clone();
             crate::session::derive_volume(&mut v, &spec.derived_fields)?;
             let (mut scene, _) = spec.complete(&v.mesh, v.mesh.tets.len(), None)?;
             scene.mesh = v.path.clone();
@@ -274,7 +276,8 @@ impl ViewerApp {
             if (scene.camera.width, scene.camera.height) == (shown.width, shown.height) {
                 scene.camera = crate::with_image_size(&scene.camera, target.width, target.height)?;
             }
-            self.session.reopen(vec![v], scene)
+            self.session.reopen(volumes, scene)?;
+            self.session.show_volume(current)
         })();
         match &r {
             Ok(()) => {
