@@ -150,3 +150,11 @@ def test_in_memory_meshes_and_refusals():
     with pytest.raises(pbvr.RefusedError, match="clip_box"):
         _widget.check_fits(Big())
     _widget.check_fits(m)
+
+
+def test_without_the_web_module_show_says_how_to_get_it(monkeypatch):
+    pts = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], dtype=np.float64)
+    m = pbvr.Mesh(pts, np.array([[0, 1, 2, 3]]), point_data={"s": np.arange(4.0)})
+    monkeypatch.setattr(pbvr._pbvr, "_web_module", lambda: None)
+    with pytest.raises(pbvr.BackendError, match="scripts/web.sh"):
+        pbvr.show(m)

@@ -188,6 +188,8 @@ def show(obj, scene=None, backend="auto", *, height=600, budget_ms=None, **overr
 
     if backend not in ("auto", "gpu", "cpu"):
         raise RefusedError(f"backend must be 'auto', 'gpu' or 'cpu', got {backend!r}")
+    if _pbvr._web_module() is None:
+        raise BackendError(_NO_MODULE)
     if budget_ms is not None and not (float(budget_ms) > 0):
         raise RefusedError(f"budget_ms must be a positive number of ms, got {budget_ms!r}")
     overrides = _overrides(overrides)
