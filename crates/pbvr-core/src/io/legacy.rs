@@ -57,6 +57,16 @@ impl<'a> Cur<'a> {
         memchr::memchr_iter(b'\n', &self.b[..self.pos.min(self.b.len())]).count() + 1
     }
 
+    /// A count word of `section` (`None`: the line ended early).
+    fn count(&self, section: &str, s: Option<&String>) -> Result<usize> {
+        s.and_then(|s| s.parse::<usize>().ok()).ok_or_else(|| self.err(section, format!("bad count {s:?}")))
+    }
+
+    /// A legacy data type name of `section`.
+    fn ty(&self, section: &str, s: &str) -> Result<Ty> {
+        Ty::from_legacy(s).ok_or_else(|| self.err(section, format!("unknown data type '{s}'")))
+    }
+
     fn err(&self, section: &str, msg: impl Into<String>) -> Error {
         Error::Parse {
             file: self.file.into(),
@@ -531,8 +541,6 @@ enum Target {
     Cell(usize),
 }
 
-/// Reads a legacy VTK file into [`Checked`] arrays (indices in range, coordinates finite and
-/// within f32, point data converted with its ranges) and a format description.
 /// What a legacy file holds: an unstructured grid checked while decoded, or a structured
 /// grid's cells (`io::grid`) for the general assembly.
 pub enum Legacy {
@@ -550,7 +558,7 @@ pub fn read_any(file: &str, bytes: &[u8]) -> Result<(Legacy, String)> {
         let (raw, f) = read_grid(c, &h)?;
         return Ok((Legacy::Grid(raw), f));
     }
-    read(file, bytes).map(|(c, f)| (Legacy::Unstructured(c), f))
+    read_unstructured(c, h).map(|(c, f)| (Legacy::Unstructured(c), f))
 }
 
 /// The structured datasets, read by [`read_any`] through `io::grid`.
@@ -593,11 +601,6 @@ fn header(c: &mut Cur) -> Result<Header> {
 fn read_grid(mut c: Cur, h: &Header) -> Result<(super::raw::RawMesh, String)> {
     use super::grid::{Grid, Positions};
     let (file, version, kind) = (c.file, &h.version, h.kind.to_ascii_uppercase());
-    let ty_of =
-        |c: &Cur, sec: &str, s: &str| Ty::from_legacy(s).ok_or_else(|| c.err(sec, format!("unknown data type '{s}'")));
-    let count = |c: &Cur, sec: &str, s: Option<&String>| -> Result<usize> {
-        s.and_then(|s| s.parse::<usize>().ok()).ok_or_else(|| c.err(sec, format!("bad count {s:?}")))
-    };
     let nums3 = |c: &Cur, sec: &str, w: &[String]| -> Result<[f64; 3]> {
         let v: Option<Vec<f64>> = w.get(1..4).and_then(|t| t.iter().map(|x| x.parse().ok()).collect());
         v.and_then(|v| v.try_into().ok()).ok_or_else(|| c.err(sec, "needs 3 numbers"))
@@ -621,18 +624,18 @@ fn read_grid(mut c: Cur, h: &Header) -> Result<(super::raw::RawMesh, String)> {
             "ORIGIN" => origin = nums3(&c, "ORIGIN", &w)?,
             "SPACING" | "ASPECT_RATIO" => spacing = nums3(&c, &kw, &w)?,
             "X_COORDINATES" | "Y_COORDINATES" | "Z_COORDINATES" => {
-                let n = count(&c, &kw, w.get(1))?;
-                let ty = ty_of(&c, &kw, w.get(2).map(String::as_str).unwrap_or("float"))?;
+                let n = c.count(&kw, w.get(1))?;
+                let ty = c.ty(&kw, w.get(2).map(String::as_str).unwrap_or("float"))?;
                 coords[(kw.as_bytes()[0] - b'X') as usize] = Some(c.floats(&kw, n, ty)?);
             }
             "POINTS" => {
-                let n = count(&c, "POINTS", w.get(1))?;
-                let ty = ty_of(&c, "POINTS", w.get(2).map(String::as_str).unwrap_or("float"))?;
+                let n = c.count("POINTS", w.get(1))?;
+                let ty = c.ty("POINTS", w.get(2).map(String::as_str).unwrap_or("float"))?;
                 let v = c.floats("POINTS", n.checked_mul(3).ok_or_else(|| c.err("POINTS", "count overflow"))?, ty)?;
                 points = Some(v.chunks_exact(3).map(|p| [p[0], p[1], p[2]]).collect());
             }
-            "POINT_DATA" => target = Some((true, count(&c, "POINT_DATA", w.get(1))?)),
-            "CELL_DATA" => target = Some((false, count(&c, "CELL_DATA", w.get(1))?)),
+            "POINT_DATA" => target = Some((true, c.count("POINT_DATA", w.get(1))?)),
+            "CELL_DATA" => target = Some((false, c.count("CELL_DATA", w.get(1))?)),
             "SCALARS" | "VECTORS" | "NORMALS" | "TENSORS" => {
                 let (point, n) = target.ok_or_else(|| c.err(&kw, "attribute data before POINT_DATA/CELL_DATA"))?;
                 let name = unescape(w.get(1).ok_or_else(|| c.err(&kw, "no name"))?);
@@ -644,31 +647,23 @@ fn read_grid(mut c: Cur, h: &Header) -> Result<(super::raw::RawMesh, String)> {
                 if comps == 0 || comps > 1 << 12 {
                     return Err(c.err(&kw, format!("bad component count {comps}")));
                 }
-                let ty = ty_of(&c, &kw, tyname.as_deref().unwrap_or("float"))?;
+                let ty = c.ty(&kw, tyname.as_deref().unwrap_or("float"))?;
                 if kw == "SCALARS" && c.peek_word().is_some_and(|t| t.eq_ignore_ascii_case(b"LOOKUP_TABLE")) {
                     c.line();
                 }
                 let values = c.floats(&format!("{kw} {name}"), n.saturating_mul(comps), ty)?;
                 let f = RawField { name, components: comps, values };
-                if point {
-                    point_fields.push(f)
-                } else {
-                    cell_fields.push(f)
-                }
+                if point { &mut point_fields } else { &mut cell_fields }.push(f);
             }
             "FIELD" => {
                 let (point, t) = target.ok_or_else(|| c.err("FIELD", "FIELD data before POINT_DATA/CELL_DATA"))?;
-                for _ in 0..count(&c, "FIELD", w.get(2))? {
+                for _ in 0..c.count("FIELD", w.get(2))? {
                     let Some((name, comps, tuples, ty)) = field_header(&mut c)? else { continue };
                     let sec = format!("FIELD {name}");
                     let n = comps.checked_mul(tuples).ok_or_else(|| c.err(&sec, "count overflow"))?;
                     if tuples == t {
                         let f = RawField { name, components: comps, values: c.floats(&sec, n, ty)? };
-                        if point {
-                            point_fields.push(f)
-                        } else {
-                            cell_fields.push(f)
-                        }
+                        if point { &mut point_fields } else { &mut cell_fields }.push(f);
                     } else {
                         c.skip(&sec, n, ty)?;
                     }
@@ -676,7 +671,7 @@ fn read_grid(mut c: Cur, h: &Header) -> Result<(super::raw::RawMesh, String)> {
             }
             "METADATA" => skip_metadata_body(&mut c),
             "LOOKUP_TABLE" => {
-                let k = count(&c, "LOOKUP_TABLE", w.get(2))?;
+                let k = c.count("LOOKUP_TABLE", w.get(2))?;
                 c.skip("LOOKUP_TABLE", k.saturating_mul(4), if c.binary { Ty::U8 } else { Ty::F32 })?;
             }
             _ => {
@@ -704,9 +699,11 @@ fn read_grid(mut c: Cur, h: &Header) -> Result<(super::raw::RawMesh, String)> {
     Ok((raw, fmt))
 }
 
-pub fn read(file: &str, bytes: &[u8]) -> Result<(Checked, String)> {
-    let mut c = Cur { b: bytes, pos: 0, file, binary: false };
-    let Header { version, kind } = header(&mut c)?;
+/// Reads an unstructured grid after its header into [`Checked`] arrays (indices in range,
+/// coordinates finite and within f32, point data converted with its ranges) and a format
+/// description; refuses the dataset kinds pbvr does not read.
+fn read_unstructured(mut c: Cur, h: Header) -> Result<(Checked, String)> {
+    let (file, Header { version, kind }) = (c.file, h);
     if !kind.eq_ignore_ascii_case("UNSTRUCTURED_GRID") {
         return Err(c.err(
             "DATASET",
@@ -723,18 +720,13 @@ pub fn read(file: &str, bytes: &[u8]) -> Result<(Checked, String)> {
     let mut cell_fields: Vec<RawField> = Vec::new();
     let mut ncells_decl = 0usize;
     let mut target = Target::None;
-    let ty_of =
-        |c: &Cur, sec: &str, s: &str| Ty::from_legacy(s).ok_or_else(|| c.err(sec, format!("unknown data type '{s}'")));
-    let count = |c: &Cur, sec: &str, s: Option<&String>| -> Result<usize> {
-        s.and_then(|s| s.parse::<usize>().ok()).ok_or_else(|| c.err(sec, format!("bad count {s:?}")))
-    };
     while let Some(l) = c.line() {
         let w = words(l);
         let kw = w[0].to_ascii_uppercase();
         match kw.as_str() {
             "POINTS" => {
-                let n = count(&c, "POINTS", w.get(1))?;
-                let ty = ty_of(&c, "POINTS", w.get(2).map(String::as_str).unwrap_or("float"))?;
+                let n = c.count("POINTS", w.get(1))?;
+                let ty = c.ty("POINTS", w.get(2).map(String::as_str).unwrap_or("float"))?;
                 let v =
                     c.vals("POINTS", n.checked_mul(3).ok_or_else(|| c.err("POINTS", "count overflow"))?, ty, false)?;
                 points = Some(points_of(&v).map_err(|m| c.err("POINTS", m))?);
@@ -744,17 +736,17 @@ pub fn read(file: &str, bytes: &[u8]) -> Result<(Checked, String)> {
                 }
             }
             "CELLS" => {
-                let n = count(&c, "CELLS", w.get(1))?;
-                let size = count(&c, "CELLS", w.get(2))?;
+                let n = c.count("CELLS", w.get(1))?;
+                let size = c.count("CELLS", w.get(2))?;
                 if c.peek_word().is_some_and(|t| t.eq_ignore_ascii_case(b"OFFSETS")) {
                     let lo = words(c.line().unwrap_or_default());
-                    let ty = ty_of(&c, "OFFSETS", lo.get(1).map(String::as_str).unwrap_or("vtktypeint64"))?;
+                    let ty = c.ty("OFFSETS", lo.get(1).map(String::as_str).unwrap_or("vtktypeint64"))?;
                     let offs = c.vals("OFFSETS", n, ty, true)?;
                     let lc = words(c.line().unwrap_or_default());
                     if !lc.first().is_some_and(|s| s.eq_ignore_ascii_case("CONNECTIVITY")) {
                         return Err(c.err("CONNECTIVITY", "expected CONNECTIVITY after OFFSETS"));
                     }
-                    let ty = ty_of(&c, "CONNECTIVITY", lc.get(1).map(String::as_str).unwrap_or("vtktypeint64"))?;
+                    let ty = c.ty("CONNECTIVITY", lc.get(1).map(String::as_str).unwrap_or("vtktypeint64"))?;
                     // Offsets: equal cells (the usual tetrahedra) are recognised without a copy.
                     let ends = match offs.stride(size) {
                         Some(k) => Ends::Stride(k),
@@ -832,7 +824,7 @@ pub fn read(file: &str, bytes: &[u8]) -> Result<(Checked, String)> {
                 }
             }
             "CELL_TYPES" => {
-                let n = count(&c, "CELL_TYPES", w.get(1))?;
+                let n = c.count("CELL_TYPES", w.get(1))?;
                 let v = c.vals("CELL_TYPES", n, Ty::I32, true)?;
                 // Converted in one branch-free pass; the first bad code found again for the message.
                 let (t, bad): (Vec<u8>, bool) = match &v {
@@ -861,8 +853,8 @@ pub fn read(file: &str, bytes: &[u8]) -> Result<(Checked, String)> {
                 }
                 types = Some(t);
             }
-            "POINT_DATA" => target = Target::Point(count(&c, "POINT_DATA", w.get(1))?),
-            "CELL_DATA" => target = Target::Cell(count(&c, "CELL_DATA", w.get(1))?),
+            "POINT_DATA" => target = Target::Point(c.count("POINT_DATA", w.get(1))?),
+            "CELL_DATA" => target = Target::Cell(c.count("CELL_DATA", w.get(1))?),
             "SCALARS" | "VECTORS" | "NORMALS" | "TENSORS" | "TENSORS6" | "TEXTURE_COORDINATES" => {
                 let n = match target {
                     Target::Point(n) | Target::Cell(n) => n,
@@ -885,7 +877,7 @@ pub fn read(file: &str, bytes: &[u8]) -> Result<(Checked, String)> {
                 if comps == 0 || comps > 1 << 12 {
                     return Err(c.err(&kw, format!("bad component count {comps}")));
                 }
-                let ty = ty_of(&c, &kw, &tyname)?;
+                let ty = c.ty(&kw, &tyname)?;
                 if kw == "SCALARS" && c.peek_word().is_some_and(|t| t.eq_ignore_ascii_case(b"LOOKUP_TABLE")) {
                     c.line();
                 }
@@ -902,17 +894,17 @@ pub fn read(file: &str, bytes: &[u8]) -> Result<(Checked, String)> {
                     Target::Point(n) | Target::Cell(n) => n,
                     Target::None => 0,
                 };
-                let k = count(&c, "COLOR_SCALARS", w.get(2))?;
+                let k = c.count("COLOR_SCALARS", w.get(2))?;
                 let ty = if c.binary { Ty::U8 } else { Ty::F32 };
                 c.skip("COLOR_SCALARS", n.saturating_mul(k), ty)?;
             }
             "LOOKUP_TABLE" => {
-                let k = count(&c, "LOOKUP_TABLE", w.get(2))?;
+                let k = c.count("LOOKUP_TABLE", w.get(2))?;
                 let ty = if c.binary { Ty::U8 } else { Ty::F32 };
                 c.skip("LOOKUP_TABLE", k.saturating_mul(4), ty)?;
             }
             "FIELD" => {
-                let na = count(&c, "FIELD", w.get(2))?;
+                let na = c.count("FIELD", w.get(2))?;
                 for _ in 0..na {
                     let Some((name, comps, tuples, ty)) = field_header(&mut c)? else { continue };
                     let sec = format!("FIELD {name}");
@@ -933,7 +925,7 @@ pub fn read(file: &str, bytes: &[u8]) -> Result<(Checked, String)> {
                     Target::Point(n) | Target::Cell(n) => n,
                     Target::None => 0,
                 };
-                let ty = ty_of(&c, &kw, w.get(2).map(String::as_str).unwrap_or("int"))?;
+                let ty = c.ty(&kw, w.get(2).map(String::as_str).unwrap_or("int"))?;
                 c.skip(&kw, n, ty)?;
             }
             _ => {
@@ -1025,7 +1017,6 @@ fn index_error(c: &mut Cur, at: ConnAt, ends: &Ends, np: usize) -> Error {
     }
 }
 
-/// Skips a `METADATA` block if one starts here.
 /// The header of one array of a `FIELD` block (after any `METADATA`): name, components,
 /// tuples and type; `None` for a `NULL_ARRAY`.
 fn field_header(c: &mut Cur) -> Result<Option<(String, usize, usize, Ty)>> {
@@ -1035,18 +1026,15 @@ fn field_header(c: &mut Cur) -> Result<Option<(String, usize, usize, Ty)>> {
         return Ok(None);
     }
     let name = unescape(&a[0]);
-    let num = |s: Option<&String>| -> Result<usize> {
-        s.and_then(|s| s.parse::<usize>().ok()).ok_or_else(|| c.err("FIELD", format!("bad count {s:?}")))
-    };
-    let (comps, tuples) = (num(a.get(1))?, num(a.get(2))?);
-    let t = a.get(3).map(String::as_str).unwrap_or("float");
-    let ty = Ty::from_legacy(t).ok_or_else(|| c.err("FIELD", format!("unknown data type '{t}'")))?;
+    let (comps, tuples) = (c.count("FIELD", a.get(1))?, c.count("FIELD", a.get(2))?);
+    let ty = c.ty("FIELD", a.get(3).map(String::as_str).unwrap_or("float"))?;
     if comps == 0 {
         return Err(c.err("FIELD", format!("array {name}: 0 components")));
     }
     Ok(Some((name, comps, tuples, ty)))
 }
 
+/// Skips a `METADATA` block if one starts here.
 fn skip_metadata(c: &mut Cur) {
     if c.peek_word().is_some_and(|t| t.eq_ignore_ascii_case(b"METADATA")) {
         c.line();
