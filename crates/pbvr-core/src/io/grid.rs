@@ -56,8 +56,7 @@ pub struct Grid {
 impl Grid {
     /// Points along each axis.
     pub fn dims(&self) -> [usize; 3] {
-        let e = self.extent;
-        [0, 1, 2].map(|a| (e[2 * a + 1] - e[2 * a] + 1).max(0) as usize)
+        dims_of(&self.extent)
     }
 
     /// Points of the piece.
@@ -67,7 +66,7 @@ impl Grid {
 
     /// Cells of the piece (each axis with points − 1 cells; 0 when an axis has one point).
     pub fn n_cells(&self) -> usize {
-        self.dims().iter().map(|&n| n.saturating_sub(1)).product()
+        cells_of(self.dims())
     }
 
     /// Checks the extent (a volume, at most [`MAX_GRID_CELLS`] cells); the error names `file`.
@@ -235,6 +234,16 @@ impl Grid {
     }
 }
 
+/// Points along each axis of an extent (x0, x1, y0, y1, z0, z1, inclusive).
+pub fn dims_of(extent: &[i64; 6]) -> [usize; 3] {
+    [0, 1, 2].map(|a| (extent[2 * a + 1] - extent[2 * a] + 1).max(0) as usize)
+}
+
+/// Cells between `dims` points along each axis.
+pub fn cells_of(dims: [usize; 3]) -> usize {
+    dims.iter().map(|&n| n.saturating_sub(1)).product()
+}
+
 /// A piece of a parallel grid as read: the grid and its point and cell fields.
 pub type GridPiece = (Grid, Vec<RawField>, Vec<RawField>);
 
@@ -278,15 +287,22 @@ pub fn assemble(file: &str, pieces: Vec<GridPiece>) -> Result<GridPiece> {
         let o = [g.extent[0] - w[0], g.extent[2] - w[2], g.extent[4] - w[4]].map(|v| v as usize);
         let wp = |i: usize, j: usize, k: usize| (o[0] + i) + nx * ((o[1] + j) + ny * (o[2] + k));
         let wc = |i: usize, j: usize, k: usize| (o[0] + i) + cx * ((o[1] + j) + cy * (o[2] + k));
-        let copy = |dst: &mut [RawField], src: &[RawField], from: usize, to: usize| -> Result<()> {
-            for d in dst.iter_mut() {
-                let s = src.iter().find(|s| s.name == d.name && s.components == d.components).ok_or_else(|| {
-                    Error::parse(file, "Piece", format!("a piece lacks the array '{}' of the first", d.name))
-                })?;
-                let n = d.components;
+        // This piece's array for each of the whole grid's, found once.
+        let sources = |dst: &[RawField], src: &[RawField]| -> Result<Vec<usize>> {
+            dst.iter()
+                .map(|d| {
+                    src.iter().position(|s| s.name == d.name && s.components == d.components).ok_or_else(|| {
+                        Error::parse(file, "Piece", format!("a piece lacks the array '{}' of the first", d.name))
+                    })
+                })
+                .collect()
+        };
+        let (ps, cs) = (sources(&pf, gp)?, sources(&cf, gc)?);
+        let copy = |dst: &mut [RawField], src: &[RawField], which: &[usize], from: usize, to: usize| {
+            for (d, &w) in dst.iter_mut().zip(which) {
+                let (s, n) = (&src[w], d.components);
                 d.values[to * n..(to + 1) * n].copy_from_slice(&s.values[from * n..(from + 1) * n]);
             }
-            Ok(())
         };
         match &g.positions {
             Positions::Rectilinear(c) => {
@@ -308,7 +324,7 @@ pub fn assemble(file: &str, pieces: Vec<GridPiece>) -> Result<GridPiece> {
         for k in 0..pz {
             for j in 0..py {
                 for i in 0..px {
-                    copy(&mut pf, gp, i + px * (j + py * k), wp(i, j, k))?;
+                    copy(&mut pf, gp, &ps, i + px * (j + py * k), wp(i, j, k));
                 }
             }
         }
@@ -316,7 +332,7 @@ pub fn assemble(file: &str, pieces: Vec<GridPiece>) -> Result<GridPiece> {
             for j in 0..py - 1 {
                 for i in 0..px - 1 {
                     let c = wc(i, j, k);
-                    copy(&mut cf, gc, i + (px - 1) * (j + (py - 1) * k), c)?;
+                    copy(&mut cf, gc, &cs, i + (px - 1) * (j + (py - 1) * k), c);
                     covered[c] = true;
                 }
             }
@@ -336,15 +352,10 @@ pub fn assemble(file: &str, pieces: Vec<GridPiece>) -> Result<GridPiece> {
     Ok((Grid { extent: w, positions }, pf, cf))
 }
 
-/// Six numbers of an `Extent`/`WholeExtent` attribute.
-pub fn parse_extent(text: &str) -> Option<[i64; 6]> {
-    let v: Vec<i64> = text.split_ascii_whitespace().map(|t| t.parse().ok()).collect::<Option<_>>()?;
-    v.try_into().ok()
-}
-
-/// `N` numbers of an attribute such as `Origin`, `Spacing` or `Direction`.
-pub fn parse_numbers<const N: usize>(text: &str) -> Option<[f64; N]> {
-    let v: Vec<f64> = text.split_ascii_whitespace().map(|t| t.parse().ok()).collect::<Option<_>>()?;
+/// Exactly `N` numbers of an attribute: `Extent`/`WholeExtent` (six `i64`), `Origin`, `Spacing`
+/// or `Direction` (`f64`).
+pub fn parse_numbers<T: std::str::FromStr, const N: usize>(text: &str) -> Option<[T; N]> {
+    let v: Vec<T> = text.split_ascii_whitespace().map(|t| t.parse().ok()).collect::<Option<_>>()?;
     v.try_into().ok()
 }
 
@@ -378,8 +389,8 @@ mod tests {
             positions: Positions::Rectilinear([vec![0.0, 1.0], vec![0.0], vec![0.0, 1.0]]),
         };
         assert!(bad.into_raw("b.vtr", vec![], vec![]).unwrap_err().to_string().contains("y coordinates"));
-        assert_eq!(parse_extent("0 4 0 3 -1 2"), Some([0, 4, 0, 3, -1, 2]));
-        assert_eq!(parse_numbers::<3>("1 2.5 -3e1"), Some([1.0, 2.5, -30.0]));
-        assert_eq!(parse_numbers::<3>("1 2"), None);
+        assert_eq!(parse_numbers::<i64, 6>("0 4 0 3 -1 2"), Some([0, 4, 0, 3, -1, 2]));
+        assert_eq!(parse_numbers::<f64, 3>("1 2.5 -3e1"), Some([1.0, 2.5, -30.0]));
+        assert_eq!(parse_numbers::<f64, 3>("1 2"), None);
     }
 }

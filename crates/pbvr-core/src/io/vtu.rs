@@ -652,7 +652,7 @@ fn not_a_volume(kind: &str) -> String {
 /// One piece of an image, rectilinear or structured grid (`io::grid`): its extent, where its
 /// points are, and its fields; the cells are the grid's hexahedra.
 fn read_grid_piece(ctx: &Ctx, p: &Piece) -> Result<super::grid::GridPiece> {
-    use super::grid::{parse_extent, parse_numbers, Grid, Positions};
+    use super::grid::{cells_of, dims_of, parse_numbers, Grid, Positions};
     let file = ctx.file;
     let doc = ctx.doc;
     let g = |k: &str| doc.grid.iter().find(|(n, _)| n == k).map(|(_, v)| v.as_str());
@@ -660,11 +660,10 @@ fn read_grid_piece(ctx: &Ctx, p: &Piece) -> Result<super::grid::GridPiece> {
         p.extent.as_deref().or(g("WholeExtent")).ok_or_else(|| {
             Error::parse(file, "Piece", "missing Extent (and no WholeExtent on the dataset)".to_string())
         })?;
-    let extent = parse_extent(ext_text)
+    let extent = parse_numbers::<i64, 6>(ext_text)
         .ok_or_else(|| Error::parse(file, "Extent", format!("not six integers: \"{ext_text}\"")))?;
-    let dims = [0, 1, 2].map(|a| (extent[2 * a + 1] - extent[2 * a] + 1).max(0) as usize);
-    let n_points: usize = dims.iter().product();
-    let n_cells: usize = dims.iter().map(|&n| n.saturating_sub(1)).product();
+    let dims = dims_of(&extent);
+    let (n_points, n_cells): (usize, usize) = (dims.iter().product(), cells_of(dims));
     let limit = ctx.file_len.saturating_mul(1100);
     if n_points > limit && doc.kind != "ImageData" {
         return Err(Error::parse(file, "Piece", format!("extent {extent:?} has more points than the file can hold")));
@@ -672,7 +671,7 @@ fn read_grid_piece(ctx: &Ctx, p: &Piece) -> Result<super::grid::GridPiece> {
     let num3 = |k: &str, default: [f64; 3]| -> Result<[f64; 3]> {
         match g(k) {
             None => Ok(default),
-            Some(t) => parse_numbers::<3>(t)
+            Some(t) => parse_numbers::<f64, 3>(t)
                 .ok_or_else(|| Error::parse(file, "ImageData", format!("{k}=\"{t}\" is not 3 numbers"))),
         }
     };
@@ -680,7 +679,7 @@ fn read_grid_piece(ctx: &Ctx, p: &Piece) -> Result<super::grid::GridPiece> {
         "ImageData" => {
             let direction = match g("Direction") {
                 None => [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
-                Some(t) => parse_numbers::<9>(t)
+                Some(t) => parse_numbers::<f64, 9>(t)
                     .ok_or_else(|| Error::parse(file, "ImageData", format!("Direction=\"{t}\" is not 9 numbers")))?,
             };
             Positions::Image { origin: num3("Origin", [0.0; 3])?, spacing: num3("Spacing", [1.0; 3])?, direction }
@@ -693,8 +692,8 @@ fn read_grid_piece(ctx: &Ctx, p: &Piece) -> Result<super::grid::GridPiece> {
                     format!("{} coordinate arrays, expected 3 (x, y, z)", p.coords.len()),
                 ));
             }
-            let c: Vec<Vec<f64>> = p.coords.iter().zip(dims).map(|(m, n)| ctx.floats(m, n)).collect::<Result<_>>()?;
-            Positions::Rectilinear([c[0].clone(), c[1].clone(), c[2].clone()])
+            let [x, y, z] = [0, 1, 2].map(|a| ctx.floats(&p.coords[a], dims[a]));
+            Positions::Rectilinear([x?, y?, z?])
         }
         _ => {
             let pts = p
