@@ -234,14 +234,65 @@ fn uniform_params(src: &str) -> String {
 
 /// A compute pipeline with its layout derived from the shader.
 pub(crate) fn pipeline(device: &wgpu::Device, module: &wgpu::ShaderModule, entry: &str) -> wgpu::ComputePipeline {
+    pipeline_with(device, module, entry, &[])
+}
+
+/// [`pipeline`] with pipeline-overridable constants set (`override NAME` in WGSL).
+fn pipeline_with(
+    device: &wgpu::Device,
+    module: &wgpu::ShaderModule,
+    entry: &str,
+    constants: &[(&str, f64)],
+) -> wgpu::ComputePipeline {
     device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
         label: Some(entry),
         layout: None,
         module,
         entry_point: Some(entry),
-        compilation_options: Default::default(),
+        compilation_options: wgpu::PipelineCompilationOptions { constants, ..Default::default() },
         cache: None,
     })
+}
+
+/// A bind group of `pipeline`'s group 0 from (binding, buffer slice) pairs.
+fn bind_buffers(
+    device: &wgpu::Device,
+    pipeline: &wgpu::ComputePipeline,
+    entries: &[(u32, wgpu::BufferBinding<'_>)],
+) -> wgpu::BindGroup {
+    let e: Vec<(u32, wgpu::BindingResource)> =
+        entries.iter().map(|(b, r)| (*b, wgpu::BindingResource::Buffer(r.clone()))).collect();
+    bind(device, pipeline, &e)
+}
+
+/// Records `groups` workgroups of `pipeline` (as a 2D grid of at most `max_dim` across).
+fn record(
+    pass: &mut wgpu::ComputePass<'_>,
+    pipeline: &wgpu::ComputePipeline,
+    group: &wgpu::BindGroup,
+    groups: u32,
+    max_dim: u32,
+) {
+    let (x, y) = grid(groups, max_dim);
+    if x == 0 {
+        return;
+    }
+    pass.set_pipeline(pipeline);
+    pass.set_bind_group(0, group, &[]);
+    pass.dispatch_workgroups(x, y, 1);
+}
+
+/// Records a dispatch of `pipeline` whose grid the device wrote at `offset` of `indirect`.
+fn record_indirect(
+    pass: &mut wgpu::ComputePass<'_>,
+    pipeline: &wgpu::ComputePipeline,
+    group: &wgpu::BindGroup,
+    indirect: &wgpu::Buffer,
+    offset: u64,
+) {
+    pass.set_pipeline(pipeline);
+    pass.set_bind_group(0, group, &[]);
+    pass.dispatch_workgroups_indirect(indirect, offset);
 }
 
 /// A bind group of `pipeline`'s group 0 from (binding, buffer slice) pairs.
@@ -310,19 +361,9 @@ impl Kernel {
     /// The pipeline of the variant asked for (the plain one when the kernel has no shading).
     fn variant(&self, shaded: bool) -> &wgpu::ComputePipeline {
         match (&self.shaded, shaded) {
-            (Some(v), true) => v.pipeline.get_or_init(|| {
-                v.device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-                    label: Some(&v.entry),
-                    layout: None,
-                    module: &v.module,
-                    entry_point: Some(&v.entry),
-                    compilation_options: wgpu::PipelineCompilationOptions {
-                        constants: &[("SHADED", 1.0)],
-                        ..Default::default()
-                    },
-                    cache: None,
-                })
-            }),
+            (Some(v), true) => {
+                v.pipeline.get_or_init(|| pipeline_with(&v.device, &v.module, &v.entry, &[("SHADED", 1.0)]))
+            }
             _ => &self.pipeline,
         }
     }
@@ -342,15 +383,12 @@ impl Kernel {
     fn group<'a>(&'a self, b: &'a Bound, shaded: bool) -> &'a wgpu::BindGroup {
         match (&self.shaded, shaded) {
             (Some(v), true) => b.shaded.get_or_init(|| {
-                let e: Vec<(u32, wgpu::BindingResource)> = b
+                let e: Vec<(u32, wgpu::BufferBinding)> = b
                     .entries
                     .iter()
-                    .map(|(i, buf, offset, size)| {
-                        let r = wgpu::BufferBinding { buffer: buf, offset: *offset, size: *size };
-                        (*i, wgpu::BindingResource::Buffer(r))
-                    })
+                    .map(|(i, buffer, offset, size)| (*i, wgpu::BufferBinding { buffer, offset: *offset, size: *size }))
                     .collect();
-                bind(&v.device, self.variant(true), &e)
+                bind_buffers(&v.device, self.variant(true), &e)
             }),
             _ => &b.plain,
         }
@@ -365,13 +403,7 @@ impl Kernel {
         max_dim: u32,
         shaded: bool,
     ) {
-        let (x, y) = grid(groups, max_dim);
-        if x == 0 {
-            return;
-        }
-        pass.set_pipeline(self.variant(shaded));
-        pass.set_bind_group(0, self.group(group, shaded), &[]);
-        pass.dispatch_workgroups(x, y, 1);
+        record(pass, self.variant(shaded), self.group(group, shaded), groups, max_dim);
     }
 
     /// [`Kernel::dispatch_indirect`] of a shadable kernel, with its shading variant when `shaded`.
@@ -383,16 +415,12 @@ impl Kernel {
         offset: u64,
         shaded: bool,
     ) {
-        pass.set_pipeline(self.variant(shaded));
-        pass.set_bind_group(0, self.group(group, shaded), &[]);
-        pass.dispatch_workgroups_indirect(indirect, offset);
+        record_indirect(pass, self.variant(shaded), self.group(group, shaded), indirect, offset);
     }
 
     /// A bind group of (binding, buffer slice) pairs.
     pub fn bind(&self, device: &wgpu::Device, entries: &[(u32, wgpu::BufferBinding<'_>)]) -> wgpu::BindGroup {
-        let e: Vec<(u32, wgpu::BindingResource)> =
-            entries.iter().map(|(b, r)| (*b, wgpu::BindingResource::Buffer(r.clone()))).collect();
-        bind(device, &self.pipeline, &e)
+        bind_buffers(device, &self.pipeline, entries)
     }
 
     /// A bind group of any resources.
@@ -406,13 +434,7 @@ impl Kernel {
 
     /// Records `groups` workgroups (as a 2D grid of at most `max_dim` across).
     pub fn dispatch(&self, pass: &mut wgpu::ComputePass<'_>, group: &wgpu::BindGroup, groups: u32, max_dim: u32) {
-        let (x, y) = grid(groups, max_dim);
-        if x == 0 {
-            return;
-        }
-        pass.set_pipeline(&self.pipeline);
-        pass.set_bind_group(0, group, &[]);
-        pass.dispatch_workgroups(x, y, 1);
+        record(pass, &self.pipeline, group, groups, max_dim);
     }
 
     /// Records an x × y workgroup grid.
@@ -433,9 +455,7 @@ impl Kernel {
         indirect: &wgpu::Buffer,
         offset: u64,
     ) {
-        pass.set_pipeline(&self.pipeline);
-        pass.set_bind_group(0, group, &[]);
-        pass.dispatch_workgroups_indirect(indirect, offset);
+        record_indirect(pass, &self.pipeline, group, indirect, offset);
     }
 }
 
