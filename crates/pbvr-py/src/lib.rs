@@ -922,12 +922,26 @@ fn _render(
     threads: Option<usize>,
 ) -> PyResult<Image> {
     let o = overrides(mode, particles, subpixel_level, ensembles, seed, layers, size, depth_enhancement, shade)?;
-    let mut spec = SceneSpec::parse(partial, Path::new(".")).map_err(err)?;
+    let spec = SceneSpec::parse(partial, Path::new(".")).map_err(err)?;
+    let (m, scene) = complete_with(py, spec, &o, |_| Ok((mesh.mesh.clone(), mesh.cells_in)))?;
+    render_scene_of(py, m, scene, method, backend, threads)
+}
+
+/// `spec` with the overrides `o` applied, completed (blocks left out take the defaults, the
+/// size the override's) for the mesh `mesh` gives for it, with the scene's derived fields:
+/// what `pbvr render` draws, and of which mesh.
+fn complete_with(
+    py: Python<'_>,
+    mut spec: SceneSpec,
+    o: &Overrides,
+    mesh: impl FnOnce(&SceneSpec) -> PyResult<(Arc<pbvr_core::Mesh>, usize)>,
+) -> PyResult<(Arc<pbvr_core::Mesh>, Scene)> {
     o.apply_spec(&mut spec).map_err(err)?;
     let size = o.checked_size().map_err(err)?;
-    let m = py.detach(|| with_derived(mesh.mesh.clone(), &spec))?;
-    let (scene, _) = spec.complete(&m, mesh.cells_in, size).map_err(err)?;
-    render_scene_of(py, m, scene, method, backend, threads)
+    let (m, cells_in) = mesh(&spec)?;
+    let m = py.detach(|| with_derived(m, &spec))?;
+    let (scene, _) = spec.complete(&m, cells_in, size).map_err(err)?;
+    Ok((m, scene))
 }
 
 /// _render_scene(scene, mesh=None, ...): renders a scene (a `Scene`, or a scene file: blocks
@@ -955,20 +969,15 @@ fn _render_scene(
     threads: Option<usize>,
 ) -> PyResult<Image> {
     let o = overrides(mode, particles, subpixel_level, ensembles, seed, layers, size, depth_enhancement, shade)?;
-    let mut spec = spec_of(py, scene)?;
-    o.apply_spec(&mut spec).map_err(err)?;
-    let size = o.checked_size().map_err(err)?;
-    let (m, cells_in) = match mesh {
-        Some(m) => (m.mesh.clone(), m.cells_in),
+    let (m, s) = complete_with(py, spec_of(py, scene)?, &o, |spec| match mesh {
+        Some(m) => Ok((m.mesh.clone(), m.cells_in)),
         None => {
             let path = spec.mesh.clone().ok_or_else(|| err(pbvr_core::Error::scene("mesh", "missing")))?;
             let l = py.detach(|| pbvr_core::load(&path)).map_err(err)?;
             let n = l.report.cells_in.values().sum();
-            (Arc::new(l.mesh), n)
+            Ok((Arc::new(l.mesh), n))
         }
-    };
-    let m = py.detach(|| with_derived(m, &spec))?;
-    let (s, _) = spec.complete(&m, cells_in, size).map_err(err)?;
+    })?;
     render_scene_of(py, m, s, method, backend, threads)
 }
 
@@ -1009,15 +1018,11 @@ fn _complete_scene(
     scene: Option<&Bound<'_, PyAny>>,
     kw: Option<&Bound<'_, pyo3::types::PyDict>>,
 ) -> PyResult<PyScene> {
-    let o = overrides_of(kw)?;
-    let mut spec = match scene {
+    let spec = match scene {
         Some(s) => spec_of(py, s)?,
         None => SceneSpec::parse("{}", Path::new(".")).map_err(err)?,
     };
-    o.apply_spec(&mut spec).map_err(err)?;
-    let size = o.checked_size().map_err(err)?;
-    let m = py.detach(|| with_derived(mesh.mesh.clone(), &spec))?;
-    let (s, _) = spec.complete(&m, mesh.cells_in, size).map_err(err)?;
+    let (_, s) = complete_with(py, spec, &overrides_of(kw)?, |_| Ok((mesh.mesh.clone(), mesh.cells_in)))?;
     Ok(PyScene { scene: s })
 }
 

@@ -114,6 +114,18 @@ pub fn derive_volume(v: &mut Volume, derived: &pbvr_core::derive::DerivedFields)
     Ok(pbvr_core::derive::apply_shared(&mut v.mesh, derived)?)
 }
 
+/// The whole scene of `spec` (a scene file's blocks; the rest take the mesh's defaults, with
+/// `cells_in` the cells its file had) for volume `v`, whose file becomes the scene's mesh; `v`
+/// gains the scene's derived fields. A scene file opened or set beside a mesh (the web page's
+/// `?scene=`, the notebook widget's scene) becomes the session's scene through this.
+pub fn scene_for(v: &mut Volume, mut spec: pbvr_core::scene::SceneSpec, cells_in: usize) -> Result<Scene> {
+    spec.mesh = v.path.clone();
+    derive_volume(v, &spec.derived_fields)?;
+    let (mut scene, _) = spec.complete(&v.mesh, cells_in, None)?;
+    scene.mesh = v.path.clone();
+    Ok(scene)
+}
+
 impl Session {
     /// A session showing `scene` of the first of `volumes` on `backend`, holding `target_ms`.
     pub fn new(mut volumes: Vec<Volume>, scene: Scene, backend: Box<dyn Backend>, target_ms: f64) -> Result<Session> {

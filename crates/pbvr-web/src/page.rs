@@ -164,13 +164,10 @@ async fn first_volume_unsized(q: &Query) -> Result<First, String> {
         let (mut v, mut scene, rest) = pbvr_viewer::open_files(files).map_err(|e| format!("{e:#}"))?;
         if let Some(s) = &q.scene {
             let text = String::from_utf8(fetch::bytes(s).await?).map_err(|_| format!("{s}: not UTF-8 text"))?;
-            let mut spec =
+            let spec =
                 pbvr_core::scene::SceneSpec::parse(&text, std::path::Path::new("")).map_err(|e| format!("{s}: {e}"))?;
-            spec.mesh = v.path.clone();
-            pbvr_viewer::session::derive_volume(&mut v, &spec.derived_fields).map_err(|e| format!("{s}: {e:#}"))?;
-            let (full, _) = spec.complete(&v.mesh, v.mesh.tets.len(), None).map_err(|e| format!("{s}: {e}"))?;
-            scene = full;
-            scene.mesh = v.path.clone();
+            let cells = v.mesh.tets.len();
+            scene = pbvr_viewer::session::scene_for(&mut v, spec, cells).map_err(|e| format!("{s}: {e:#}"))?;
         }
         Ok::<_, String>((v, scene, rest))
     };

@@ -57,19 +57,14 @@ fn volumes(o: &Options, headers: &str, buffers: &[Vec<u8>]) -> Result<(Vec<Volum
     if at != refs.len() {
         return Err(format!("mount(): {} buffers, the headers list {at}", refs.len()));
     }
-    let path = PathBuf::from(&o.volumes[0].name);
     let spec = match &o.scene {
         Some(text) => {
-            let mut spec = pbvr_core::scene::SceneSpec::parse(text, std::path::Path::new(""))
-                .map_err(|e| format!("the scene: {e}"))?;
-            spec.mesh = Some(path.clone());
-            spec
+            pbvr_core::scene::SceneSpec::parse(text, std::path::Path::new("")).map_err(|e| format!("the scene: {e}"))?
         }
-        None => pbvr_core::scene::SceneSpec::bare(&path),
+        None => pbvr_core::scene::SceneSpec::bare(std::path::Path::new(&o.volumes[0].name)),
     };
-    pbvr_viewer::session::derive_volume(&mut out[0], &spec.derived_fields).map_err(|e| format!("the scene: {e:#}"))?;
-    let (mut scene, _) = spec.complete(&out[0].mesh, cells_in, None).map_err(|e| format!("the scene: {e}"))?;
-    scene.mesh = Some(path);
+    let scene =
+        pbvr_viewer::session::scene_for(&mut out[0], spec, cells_in).map_err(|e| format!("the scene: {e:#}"))?;
     Ok((out, scene))
 }
 

@@ -71,12 +71,6 @@ pub fn encode(mesh: &Mesh, cells_in: usize) -> (String, Vec<Vec<u8>>) {
     (header.to_string(), buffers)
 }
 
-/// Bytes a mesh of `points` points, `tetrahedra` tetrahedra and `field_values` field values
-/// in all sends through [`encode`] (without cell ids): what a sender checks before sending.
-pub fn encoded_bytes(points: usize, tetrahedra: usize, field_values: usize) -> usize {
-    points * 12 + tetrahedra * 16 + field_values * 4
-}
-
 /// How many buffers the mesh of `header` travels in (points, tetrahedra, cell ids if any, one
 /// per field): where the next mesh's buffers begin when several travel together.
 pub fn buffer_count(header: &str) -> Result<usize> {
@@ -182,7 +176,7 @@ mod tests {
         let (h, bufs) = encode(&m, 7);
         assert_eq!(buffer_count(&h).unwrap(), bufs.len());
         let total: usize = bufs.iter().map(Vec::len).sum();
-        assert_eq!(total, encoded_bytes(5, 2, 5 + 6), "no bytes beyond the arrays'");
+        assert_eq!(total, 5 * 12 + 2 * 16 + (5 + 6) * 4, "no bytes beyond the arrays'");
         let refs: Vec<&[u8]> = bufs.iter().map(Vec::as_slice).collect();
         let (d, cells_in) = decode(&h, &refs).unwrap();
         assert_eq!(cells_in, 7);

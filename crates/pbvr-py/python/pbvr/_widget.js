@@ -97,8 +97,6 @@ async function render({ model, el: host }) {
         box.dataset.mountMs = String(performance.now() - t0);
         if (disposed) { handle.destroy(); return; }
         timer = setInterval(poll, 500);
-      } else if (msg.type === "error") {
-        say(msg.message);
       }
     } catch (e) {
       say("pbvr could not start: " + (e && e.message ? e.message : String(e)));

@@ -98,11 +98,7 @@ class Viewer(anywidget.AnyWidget):
         self.send(content, buffers)
 
     def _send_everything(self, have):
-        module = _pbvr._web_module()
-        if module is None:
-            self.send({"type": "error", "message": _NO_MODULE})
-            return
-        glue, wasm, digest = module
+        glue, wasm, digest = _pbvr._web_module()  # present: show() checked
         if digest not in have:
             self._send_counted({"type": "module", "glue": glue, "digest": digest}, [wasm])
         headers, buffers = [], []

@@ -265,9 +265,8 @@ impl ViewerApp {
             // Every volume stays (a series' steps), the one shown stays shown.
             let (volumes, current) = (self.session.volumes().to_vec(), self.session.current());
             let mut v = volumes[current].clone();
-            crate::session::derive_volume(&mut v, &spec.derived_fields)?;
-            let (mut scene, _) = spec.complete(&v.mesh, v.mesh.tets.len(), None)?;
-            scene.mesh = v.path.clone();
+            let cells = v.mesh.tets.len();
+            let mut scene = crate::session::scene_for(&mut v, spec, cells)?;
             // A scene of the shown picture's size (the view's render scale applied: what
             // `scene_text` writes) keeps the view's own size, so a scene read back and set again
             // does not shrink by the scale each time.
