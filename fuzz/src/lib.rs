@@ -64,8 +64,9 @@ fn check_error(e: &Error) {
 fn check_mesh(m: &Mesh) {
     let np = m.points.len();
     assert!(m.points.iter().flatten().all(|c| c.is_finite()), "non-finite point");
-    assert_eq!(m.volumes.len(), m.tets.len(), "one volume per tetrahedron");
-    for (t, v) in m.tets.iter().zip(&m.volumes) {
+    let volumes = m.volumes();
+    assert_eq!(volumes.len(), m.tets.len(), "one volume per tetrahedron");
+    for (t, v) in m.tets.iter().zip(&volumes) {
         assert!(t.iter().all(|&i| (i as usize) < np), "index past the points: {t:?} of {np}");
         assert!(v.is_finite() && *v >= 0.0, "volume {v} of {t:?}");
     }

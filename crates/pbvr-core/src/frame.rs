@@ -403,7 +403,7 @@ impl<B: Backend> Frame<B> {
         let tf = &s.transfer_function;
 
         // The fields: borrowed from the mesh, or derived once and kept.
-        let mesh_id = (mesh.tets.as_ptr() as usize, mesh.tets.len());
+        let mesh_id = mesh.tets.key();
         let (opacity_name, color_name) = (s.opacity_field(), s.color_field());
         let field = kept_field(&mut self.derived, mesh, mesh_id, opacity_name)?;
         let scalars = Scalars::of(field, p.nonfinite_transparent)?;

@@ -151,7 +151,7 @@ mod tests {
         assert_eq!(m.tets.len(), 3 * 4 * 5 * 6);
         assert!((m.total_volume - 6.0).abs() < 1e-9, "{}", m.total_volume);
         let expect = 6.0 / m.tets.len() as f64;
-        assert!(m.volumes.iter().all(|&v| ((v as f64) - expect).abs() < 1e-6));
+        assert!(m.volumes().iter().all(|&v| ((v as f64) - expect).abs() < 1e-6));
     }
 
     #[test]

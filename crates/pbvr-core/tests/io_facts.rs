@@ -213,7 +213,7 @@ fn cube_fixtures_interpolate_the_linear_field_and_agree() {
         }
         assert!((m.total_volume - 1.0).abs() < 1e-12, "{}", p.display());
         assert_eq!(m.tets.len(), 6, "{}", p.display());
-        let key = (m.points.clone(), m.tets.clone());
+        let key = (m.points.clone(), m.tets.to_vec());
         match &reference {
             None => reference = Some(key),
             Some(r) => assert_eq!(r, &key, "{} differs from the first cube", p.display()),

@@ -205,7 +205,7 @@ fn same(got: &Loaded, want: &Loaded, what: &str) {
     let (g, w) = (&got.mesh, &want.mesh);
     assert_eq!(g.points, w.points, "{what}: points");
     assert_eq!(g.tets, w.tets, "{what}: tetrahedra");
-    assert_eq!(g.volumes, w.volumes, "{what}: volumes");
+    assert_eq!(g.volumes(), w.volumes(), "{what}: volumes");
     assert_eq!(g.total_volume.to_bits(), w.total_volume.to_bits(), "{what}: total volume");
     assert_eq!(g.bounds.vtk_bounds(), w.bounds.vtk_bounds(), "{what}: bounds");
     assert_eq!(g.fields.len(), w.fields.len(), "{what}: fields");

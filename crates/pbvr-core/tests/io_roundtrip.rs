@@ -18,7 +18,7 @@ fn generated_block_round_trips_exactly() {
     std::fs::remove_dir_all(&dir).ok();
     assert_eq!(l.mesh.points, mesh.points);
     assert_eq!(l.mesh.tets, mesh.tets);
-    assert_eq!(l.mesh.volumes, mesh.volumes);
+    assert_eq!(l.mesh.volumes(), mesh.volumes());
     assert_eq!(l.mesh.fields.len(), mesh.fields.len());
     for (a, b) in l.mesh.fields.iter().zip(&mesh.fields) {
         assert_eq!((&a.name, a.location, a.components), (&b.name, b.location, b.components));

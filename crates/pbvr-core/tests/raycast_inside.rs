@@ -37,7 +37,7 @@ fn full() -> Mesh {
 fn holed() -> Mesh {
     let m = full();
     let in_hole = |c: usize| [c % N, (c / N) % N, c / (N * N)].iter().all(|i| HOLE.contains(i));
-    let tets = m.tets.iter().enumerate().filter(|(t, _)| !in_hole(t / 6)).map(|(_, t)| *t).collect();
+    let tets: Vec<[u32; 4]> = m.tets.iter().enumerate().filter(|(t, _)| !in_hole(t / 6)).map(|(_, t)| t).collect();
     Mesh::new(m.points.clone(), tets, m.fields.clone()).unwrap()
 }
 
@@ -126,7 +126,7 @@ impl Locate {
         }
         assert!(score > -1e-9, "{q} not in the block's tetrahedra");
         let vals = &self.mesh.fields[0].values;
-        (0..4).map(|k| best[k] * vals[self.mesh.tets[tet][k] as usize] as f64).sum()
+        (0..4).map(|k| best[k] * vals[self.mesh.tets.get(tet)[k] as usize] as f64).sum()
     }
 }
 

@@ -109,7 +109,7 @@ fn paper_counts_follow_volume_fractions() {
     let mut chi2 = 0.0;
     for (i, &s) in sums.iter().enumerate() {
         let c = plan.cells[i] as usize;
-        let e = mesh.volumes[c] as f64 / mesh.total_volume * pmax as f64;
+        let e = mesh.volume(c) as f64 / mesh.total_volume * pmax as f64;
         assert!((plan.expected[i] - e).abs() < 1e-6 * e);
         let frac = e - e.floor();
         let var = (runs as f64 * frac * (1.0 - frac)).max(1e-12);
@@ -145,18 +145,18 @@ fn paper_budget_goes_to_the_visible_volume() {
         .unwrap();
     let pmax = 9_000u64;
     let plan = Plan::new(&mesh, Scalars::of(&field, false).unwrap(), &tf, &view, Mode::Paper, pmax, 0.25).unwrap();
-    let kept: f64 = plan.cells.iter().map(|&c| mesh.volumes[c as usize] as f64).sum();
+    let kept: f64 = plan.cells.iter().map(|&c| mesh.volume(c as usize) as f64).sum();
     // Independently: the cells whose 4 vertices all have f = 1 (x > 0); any vertex at f = 0 gives
     // a mean opacity over [0, 1] far below the threshold.
     let opaque: f64 = (0..mesh.tets.len())
-        .filter(|&c| mesh.tets[c].iter().all(|&i| mesh.points[i as usize][0] > 0.0))
-        .map(|c| mesh.volumes[c] as f64)
+        .filter(|&c| mesh.tets.get(c).iter().all(|&i| mesh.points[i as usize][0] > 0.0))
+        .map(|c| mesh.volume(c) as f64)
         .sum();
     assert!(opaque > 0.0 && opaque < 0.5 * mesh.total_volume);
     assert!((kept - opaque).abs() < 1e-6, "kept volume {kept}, expected {opaque}");
     assert!((plan.expected_total - pmax as f64).abs() < 1e-6 * pmax as f64, "{}", plan.expected_total);
     for (i, &c) in plan.cells.iter().enumerate() {
-        let e = mesh.volumes[c as usize] as f64 / kept * pmax as f64;
+        let e = mesh.volume(c as usize) as f64 / kept * pmax as f64;
         assert!((plan.expected[i] - e).abs() < 1e-6 * e);
     }
 }
@@ -170,7 +170,7 @@ fn nearest_particle_wins() {
     let n0 = far.points.len() as u32;
     let mut points = far.points.clone();
     points.append(&mut near.points);
-    let mut tets = far.tets.clone();
+    let mut tets = far.tets.to_vec();
     tets.extend(near.tets.iter().map(|t| t.map(|i| i + n0)));
     let vals: Vec<f64> = (0..points.len()).map(|i| if (i as u32) < n0 { 0.0 } else { 1.0 }).collect();
     let mesh = Mesh::new(points, tets, vec![Field::from_f64("f", Location::Point, 1, &vals)]).unwrap();

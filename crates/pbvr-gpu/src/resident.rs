@@ -84,13 +84,25 @@ impl Resident {
         let s = U::STORAGE | U::COPY_DST;
         let mut written = 0u64;
         let key = MeshKey {
-            tets: (mesh.tets.as_ptr() as usize, mesh.tets.len()),
+            tets: mesh.tets.key(),
             points: (mesh.points.as_ptr() as usize, mesh.points.len()),
             ids: mesh.cell_ids.as_ref().map(|v| (v.as_ptr() as usize, v.len())),
         };
         if self.mesh != Some(key) {
             let (np, nc) = (mesh.points.len() as u64, mesh.tets.len() as u64);
             fits(gpu, format!("the mesh's {np} points"), np * 16)?;
+            // (Bound in pieces, so the buffer's own size is the limit; checked before a grid's
+            // tetrahedra are listed.)
+            if nc * 16 > gpu.caps.max_buffer {
+                return Err(GpuError::TooLarge {
+                    what: format!("the mesh's {nc} tetrahedra"),
+                    needed: bytes(nc * 16),
+                    limit: "max_buffer_size",
+                    available: bytes(gpu.caps.max_buffer),
+                    factor: (nc * 16) as f64 / gpu.caps.max_buffer as f64,
+                    advice: "use --backend cpu for this mesh",
+                });
+            }
             let b = &mesh.bounds;
             self.centre = std::array::from_fn(|k| 0.5 * (b.min[k] + b.max[k]));
             let c = self.centre;
@@ -103,11 +115,11 @@ impl Resident {
             let info: Vec<[u32; 2]> = (0..mesh.tets.len())
                 .map(|i| {
                     let word = mesh.cell_ids.as_ref().map_or(i as u32, |ids| ids[i]);
-                    [mesh.volumes[i].to_bits(), word]
+                    [mesh.volume(i).to_bits(), word]
                 })
                 .collect();
             q.write_buffer(pool.get(d, "points", np * 16, s), 0, bytemuck::cast_slice(&pts));
-            q.write_buffer(pool.get(d, "tets", nc * 16, s), 0, bytemuck::cast_slice(&mesh.tets));
+            q.write_buffer(pool.get(d, "tets", nc * 16, s), 0, bytemuck::cast_slice(&mesh.tets.to_vec()));
             q.write_buffer(pool.get(d, "cellinfo", nc * 8, s), 0, bytemuck::cast_slice(&info));
             written += np * 16 + nc * 24;
             self.n_points = np as u32;

@@ -8,7 +8,7 @@ use pbvr_core::{Aabb, Field, Location, Mesh, Result};
 
 /// The centroid of tetrahedron `c`.
 fn centroid(mesh: &Mesh, c: usize) -> [f64; 3] {
-    let t = mesh.tets[c];
+    let t = mesh.tets.get(c);
     let mut s = [0.0; 3];
     for &i in &t {
         let p = mesh.point(i);
@@ -59,7 +59,7 @@ fn split(cents: &[[f64; 3]], cells: &mut [u32], first: usize, k: usize, part: &m
 pub fn piece(mesh: &Mesh, cells: &[u32]) -> Result<Mesh> {
     let mut map = vec![u32::MAX; mesh.points.len()];
     for &c in cells {
-        for &i in &mesh.tets[c as usize] {
+        for &i in &mesh.tets.get(c as usize) {
             map[i as usize] = 0;
         }
     }
@@ -71,7 +71,7 @@ pub fn piece(mesh: &Mesh, cells: &[u32]) -> Result<Mesh> {
         }
     }
     let points: Vec<[f32; 3]> = used.iter().map(|&i| mesh.points[i as usize]).collect();
-    let tets: Vec<[u32; 4]> = cells.iter().map(|&c| mesh.tets[c as usize].map(|i| map[i as usize])).collect();
+    let tets: Vec<[u32; 4]> = cells.iter().map(|&c| mesh.tets.get(c as usize).map(|i| map[i as usize])).collect();
     let fields = mesh
         .fields
         .iter()
@@ -190,12 +190,15 @@ mod tests {
                     assert!(!seen[id as usize], "cell {id} in two pieces");
                     seen[id as usize] = true;
                     // The same corners, in the same order, and the same field values.
-                    let a = p.tets[t].map(|i| p.points[i as usize]);
-                    let b = mesh.tets[id as usize].map(|i| mesh.points[i as usize]);
+                    let a = p.tets.get(t).map(|i| p.points[i as usize]);
+                    let b = mesh.tets.get(id as usize).map(|i| mesh.points[i as usize]);
                     assert_eq!(a, b);
-                    assert_eq!(p.volumes[t], mesh.volumes[id as usize]);
+                    assert_eq!(p.volume(t), mesh.volume(id as usize));
                     let (fa, fb) = (&p.fields[0].values, &mesh.fields[0].values);
-                    assert_eq!(p.tets[t].map(|i| fa[i as usize]), mesh.tets[id as usize].map(|i| fb[i as usize]));
+                    assert_eq!(
+                        p.tets.get(t).map(|i| fa[i as usize]),
+                        mesh.tets.get(id as usize).map(|i| fb[i as usize])
+                    );
                 }
             }
             assert!(seen.iter().all(|&s| s), "every cell in a piece");

@@ -399,7 +399,7 @@ impl Mesh {
     /// Tetrahedra as a new (m, 4) int64 array, each positively oriented.
     #[getter]
     fn tetrahedra<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<i64>>> {
-        let flat: Vec<i64> = self.mesh.tets.iter().flatten().map(|&i| i as i64).collect();
+        let flat: Vec<i64> = self.mesh.tets.iter().flatten().map(|i| i as i64).collect();
         PyArray1::from_vec(py, flat).reshape([self.mesh.tets.len(), 4])
     }
 

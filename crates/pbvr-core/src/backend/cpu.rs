@@ -174,7 +174,7 @@ impl CpuBackend {
         self
     }
 
-    /// Bytes of kept particles held (paper mode; at most [`kept::budget`] of the mesh's cells).
+    /// Bytes of kept particles held (paper mode; at most [`kept::budget`] of the mesh).
     pub fn kept_bytes(&self) -> u64 {
         self.kept.iter().map(|k| k.1.bytes()).sum()
     }
@@ -507,7 +507,7 @@ impl CpuBackend {
             let current = |k: &KeptId| k.0 == plan.id && k.3 == color;
             self.kept.retain(|k| current(&k.0));
             self.declined.retain(current);
-            let room = kept::budget(mesh.tets.len()).saturating_sub(self.kept.iter().map(|k| k.1.bytes()).sum());
+            let room = kept::budget(mesh).saturating_sub(self.kept.iter().map(|k| k.1.bytes()).sum());
             match Kept::record(&sampler, plan, offsets, ensemble, room) {
                 Some(k) => self.kept.push((id, k)),
                 None if c.cancelled() => return Err(Error::Cancelled),

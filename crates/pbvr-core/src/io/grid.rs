@@ -7,15 +7,22 @@
 //! are those of the same grid written as a `.vtu` of hexahedra. Cells hidden or duplicated by
 //! `vtkGhostType` (and cells touching a hidden point) become empty cells: they draw nothing.
 //!
-//! The grid is expanded into explicit cells here (at most [`MAX_GRID_CELLS`]); keeping it
-//! implicit (cells derived from the extent on the fly) is issue 26's next step.
+//! The grid stays a grid: its voxels are not listed, and the mesh derives each one's six
+//! tetrahedra when asked ([`crate::mesh::GridTets`]), so a 190 M-tetrahedron scan holds its
+//! points and scalars and 1 bit a tetrahedron at most. A grid with hidden cells, global cell ids
+//! or zero-volume tetrahedra is listed as hexahedra instead (at most [`MAX_GRID_CELLS`]), which
+//! the split drops where needed.
 
 use super::raw::{RawField, RawMesh};
 use crate::error::{Error, Result};
+use crate::mesh::{GridTets, CELL_ID_FIELD};
 
-/// Most cells a grid is expanded into (each becomes 6 tetrahedra): about 1.6 GiB of assembled
-/// mesh at the cap.
+/// Most cells of a grid listed as hexahedra (one with hidden cells, global ids or zero-volume
+/// tetrahedra; each becomes 6 tetrahedra): about 1.6 GiB of assembled mesh at the cap.
 pub const MAX_GRID_CELLS: usize = 1 << 24;
+
+/// Most voxels of a grid (kept as one): its 6 tetrahedra each need an id below 2³².
+pub const MAX_GRID_VOXELS: usize = u32::MAX as usize / 6;
 
 /// `vtkDataSetAttributes::DUPLICATECELL` and `HIDDENCELL`: cells that are not drawn.
 const GHOST_CELL_SKIP: u8 = 1 | 32;
@@ -69,7 +76,7 @@ impl Grid {
         cells_of(self.dims())
     }
 
-    /// Checks the extent (a volume, at most [`MAX_GRID_CELLS`] cells); the error names `file`.
+    /// Checks the extent (a volume, at most [`MAX_GRID_VOXELS`] cells); the error names `file`.
     pub fn check_extent(&self, file: &str) -> Result<()> {
         let e = self.extent;
         if (0..3).any(|a| e[2 * a + 1] < e[2 * a]) {
@@ -87,11 +94,11 @@ impl Grid {
             ));
         }
         let cells = self.n_cells();
-        if cells > MAX_GRID_CELLS {
+        if cells > MAX_GRID_VOXELS || self.n_points() > u32::MAX as usize {
             return Err(Error::Refused(format!(
-                "{file}: a {}x{}x{} grid has {cells} cells, more than the {MAX_GRID_CELLS} pbvr expands into \
-                 tetrahedra for now (implicit grid cells are not done yet): crop or subsample it (ParaView's \
-                 Extract Subset, vtkExtractVOI)",
+                "{file}: a {}x{}x{} grid has {cells} cells; pbvr takes at most {MAX_GRID_VOXELS} (6 tetrahedra \
+                 each, ids below 2^32) and 2^32 points: crop or subsample it (ParaView's Extract Subset, \
+                 vtkExtractVOI)",
                 d[0], d[1], d[2]
             )));
         }
@@ -133,96 +140,89 @@ impl Grid {
         Ok(())
     }
 
-    /// The piece's points, i fastest.
-    fn points(&self) -> Vec<[f64; 3]> {
-        let [nx, ny, nz] = self.dims();
+    /// Point `n` of the piece (i fastest, then j, then k; below [`Grid::n_points`]).
+    pub fn point_at(&self, n: usize) -> [f64; 3] {
+        let [nx, ny, _] = self.dims();
+        let (i, j, k) = (n % nx, (n / nx) % ny, n / (nx * ny));
         let e = self.extent;
         match &self.positions {
-            Positions::Points(p) => p.clone(),
-            Positions::Rectilinear([x, y, z]) => {
-                let mut out = Vec::with_capacity(nx * ny * nz);
-                for k in 0..nz {
-                    for j in 0..ny {
-                        for i in 0..nx {
-                            out.push([x[i], y[j], z[k]]);
-                        }
-                    }
-                }
-                out
-            }
+            Positions::Points(p) => p[n],
+            Positions::Rectilinear([x, y, z]) => [x[i], y[j], z[k]],
             Positions::Image { origin, spacing, direction: m } => {
-                let mut out = Vec::with_capacity(nx * ny * nz);
-                for k in 0..nz {
-                    for j in 0..ny {
-                        for i in 0..nx {
-                            let ijk = [(e[0] + i as i64) as f64, (e[2] + j as i64) as f64, (e[4] + k as i64) as f64];
-                            let s = [ijk[0] * spacing[0], ijk[1] * spacing[1], ijk[2] * spacing[2]];
-                            out.push(std::array::from_fn(|r| {
-                                origin[r] + m[3 * r] * s[0] + m[3 * r + 1] * s[1] + m[3 * r + 2] * s[2]
-                            }));
-                        }
-                    }
-                }
-                out
+                let ijk = [(e[0] + i as i64) as f64, (e[2] + j as i64) as f64, (e[4] + k as i64) as f64];
+                let s = [ijk[0] * spacing[0], ijk[1] * spacing[1], ijk[2] * spacing[2]];
+                std::array::from_fn(|r| origin[r] + m[3 * r] * s[0] + m[3 * r + 1] * s[1] + m[3 * r + 2] * s[2])
             }
         }
     }
 
-    /// The piece as the mesh assembly takes it: its points, one hexahedron per cell (an empty
-    /// cell where `vtkGhostType` hides or duplicates it, or hides one of its points), and
-    /// the fields (the ghost array itself left out).
+    /// The piece as the mesh assembly takes it: the grid itself ([`RawMesh::grid`]) and the
+    /// fields (the ghost array itself left out); or, when `vtkGhostType` hides or duplicates a
+    /// cell (or hides one of its points) or the cells carry global ids, its points and one
+    /// hexahedron per cell (an empty cell for a hidden one).
     pub fn into_raw(self, file: &str, point_fields: Vec<RawField>, cell_fields: Vec<RawField>) -> Result<RawMesh> {
         self.check(file)?;
-        let [nx, ny, _] = self.dims();
-        let [cx, cy, cz] = self.dims().map(|n| n - 1);
+        let dims @ [nx, ny, nz] = self.dims();
         let ghost = |fields: &[RawField], n: usize| -> Option<Vec<u8>> {
             let f = fields.iter().find(|f| f.name == GHOST_ARRAY && f.components == 1 && f.values.len() == n)?;
             Some(f.values.iter().map(|&v| v as u8).collect())
         };
         let cell_ghost = ghost(&cell_fields, self.n_cells());
         let point_ghost = ghost(&point_fields, self.n_points());
-        let p = |i: usize, j: usize, k: usize| (i + nx * (j + ny * k)) as i64;
         let n = self.n_cells();
+        let skip = |c: usize, v: &[usize; 8]| {
+            cell_ghost.as_ref().is_some_and(|g| g[c] & GHOST_CELL_SKIP != 0)
+                || point_ghost.as_ref().is_some_and(|g| v.iter().any(|&q| g[q] & GHOST_POINT_HIDDEN != 0))
+        };
+        let hidden = if cell_ghost.is_some() || point_ghost.is_some() {
+            (0..n).filter(|&c| skip(c, &GridTets::corners(dims, c))).count()
+        } else {
+            0
+        };
+        let keep = |f: Vec<RawField>| f.into_iter().filter(|f| f.name != GHOST_ARRAY).collect();
+        let ids = cell_fields.iter().any(|f| f.name == CELL_ID_FIELD);
+        if hidden == 0 && !ids {
+            let (points, positions) = match self.positions {
+                Positions::Points(p) => (p, Positions::Points(Vec::new())),
+                other => (Vec::new(), other),
+            };
+            return Ok(RawMesh {
+                points,
+                point_fields: keep(point_fields),
+                cell_fields: keep(cell_fields),
+                notes: vec![format!(
+                    "structured grid {nx}x{ny}x{nz}: {n} cells kept as a grid (6 tetrahedra each, derived when needed)"
+                )],
+                file: file.into(),
+                grid: Some(Grid { extent: self.extent, positions }),
+                ..RawMesh::default()
+            });
+        }
+        if n > MAX_GRID_CELLS {
+            return Err(Error::Refused(format!(
+                "{file}: a {nx}x{ny}x{nz} grid with hidden cells or global cell ids is listed as hexahedra, at most \
+                 {MAX_GRID_CELLS} cells; it has {n}: crop or subsample it (ParaView's Extract Subset, vtkExtractVOI)"
+            )));
+        }
         let mut connectivity = Vec::with_capacity(8 * n);
         let mut offsets = Vec::with_capacity(n);
         let mut types = Vec::with_capacity(n);
-        let mut hidden = 0usize;
-        for k in 0..cz {
-            for j in 0..cy {
-                for i in 0..cx {
-                    let c = i + cx * (j + cy * k);
-                    let v = [
-                        p(i, j, k),
-                        p(i + 1, j, k),
-                        p(i + 1, j + 1, k),
-                        p(i, j + 1, k),
-                        p(i, j, k + 1),
-                        p(i + 1, j, k + 1),
-                        p(i + 1, j + 1, k + 1),
-                        p(i, j + 1, k + 1),
-                    ];
-                    let skip = cell_ghost.as_ref().is_some_and(|g| g[c] & GHOST_CELL_SKIP != 0)
-                        || point_ghost
-                            .as_ref()
-                            .is_some_and(|g| v.iter().any(|&q| g[q as usize] & GHOST_POINT_HIDDEN != 0));
-                    if skip {
-                        hidden += 1;
-                        types.push(0);
-                    } else {
-                        connectivity.extend_from_slice(&v);
-                        types.push(12);
-                    }
-                    offsets.push(connectivity.len());
-                }
+        for c in 0..n {
+            let v = GridTets::corners(dims, c);
+            if skip(c, &v) {
+                types.push(0);
+            } else {
+                connectivity.extend(v.iter().map(|&q| q as i64));
+                types.push(12);
             }
+            offsets.push(connectivity.len());
         }
-        let mut notes = vec![format!("structured grid {nx}x{ny}x{}: {n} cells as hexahedra", cz + 1)];
+        let mut notes = vec![format!("structured grid {nx}x{ny}x{nz}: {n} cells as hexahedra")];
         if hidden > 0 {
             notes.push(format!("{hidden} cells hidden by {GHOST_ARRAY} (not drawn)"));
         }
-        let keep = |f: Vec<RawField>| f.into_iter().filter(|f| f.name != GHOST_ARRAY).collect();
         Ok(RawMesh {
-            points: self.points(),
+            points: (0..self.n_points()).map(|i| self.point_at(i)).collect(),
             connectivity,
             offsets,
             types,
@@ -230,6 +230,7 @@ impl Grid {
             cell_fields: keep(cell_fields),
             notes,
             file: file.into(),
+            grid: None,
         })
     }
 }
@@ -392,5 +393,86 @@ mod tests {
         assert_eq!(parse_numbers::<i64, 6>("0 4 0 3 -1 2"), Some([0, 4, 0, 3, -1, 2]));
         assert_eq!(parse_numbers::<f64, 3>("1 2.5 -3e1"), Some([1.0, 2.5, -30.0]));
         assert_eq!(parse_numbers::<f64, 3>("1 2"), None);
+    }
+
+    /// The grid as hexahedra listed in a `.vtu` (VTK's order), through the general split.
+    fn as_hexahedra(g: &Grid, field: &RawField, cells: &RawField) -> crate::io::Loaded {
+        let dims = g.dims();
+        let n = g.n_cells();
+        let raw = RawMesh {
+            points: (0..g.n_points()).map(|i| g.point_at(i)).collect(),
+            connectivity: (0..n).flat_map(|c| GridTets::corners(dims, c)).map(|q| q as i64).collect(),
+            offsets: (1..=n).map(|c| 8 * c).collect(),
+            types: vec![12; n],
+            point_fields: vec![field.clone()],
+            cell_fields: vec![cells.clone()],
+            file: "hex.vtu".into(),
+            ..RawMesh::default()
+        };
+        crate::io::raw::assemble(raw).unwrap()
+    }
+
+    #[test]
+    fn a_grid_kept_as_one_is_the_grid_listed_as_hexahedra() {
+        let (nx, ny, nz) = (5usize, 4usize, 3usize);
+        let bend = |i: usize, j: usize, k: usize| {
+            let (a, r) = (0.3 * i as f64, 2.0 + j as f64 * 0.5);
+            [r * a.cos(), r * a.sin(), k as f64 * 0.7 + 0.05 * (i * j) as f64]
+        };
+        let grids = [
+            // A mirrored direction matrix (every tetrahedron turned) and an offset extent.
+            Positions::Image {
+                origin: [1.0, -2.0, 0.5],
+                spacing: [0.5, 0.25, 1.5],
+                direction: [0.0, 1.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0],
+            },
+            // Uneven spacing, one axis decreasing.
+            Positions::Rectilinear([vec![0.0, 0.1, 0.5, 0.6, 2.0], vec![3.0, 2.0, 1.5, 0.0], vec![0.0, 0.2, 1.0]]),
+            // A bent block, its cells turned in places.
+            Positions::Points((0..nx * ny * nz).map(|n| bend(n % nx, (n / nx) % ny, n / (nx * ny))).collect()),
+        ];
+        for (gi, positions) in grids.into_iter().enumerate() {
+            let extent = if gi == 0 { [2, 6, -1, 2, 0, 2] } else { [0, 4, 0, 3, 0, 2] };
+            let g = Grid { extent, positions };
+            let np = g.n_points();
+            let field = RawField {
+                name: "s".into(),
+                components: 1,
+                values: (0..np).map(|i| ((i * 7919) % 97) as f64 * 0.5).collect(),
+            };
+            let cells =
+                RawField { name: "c".into(), components: 2, values: (0..2 * g.n_cells()).map(|v| v as f64).collect() };
+            let hex = as_hexahedra(&g, &field, &cells);
+            let raw = g.into_raw("g.vti", vec![field], vec![cells]).unwrap();
+            assert!(raw.grid.is_some() && raw.connectivity.is_empty(), "grid {gi} is kept as a grid");
+            let kept = crate::io::raw::assemble(raw).unwrap();
+            assert!(matches!(kept.mesh.tets, crate::mesh::Tets::Grid(_)), "grid {gi}");
+            let (a, b) = (&kept.mesh, &hex.mesh);
+            assert_eq!(a.points, b.points, "grid {gi}: points");
+            assert_eq!(a.tets.to_vec(), b.tets.to_vec(), "grid {gi}: tetrahedra");
+            assert_eq!(a.volumes(), b.volumes(), "grid {gi}: volumes");
+            assert_eq!(a.total_volume.to_bits(), b.total_volume.to_bits(), "grid {gi}: total volume");
+            assert_eq!(a.bounds, b.bounds, "grid {gi}: bounds");
+            assert_eq!(a.cell_ids, b.cell_ids, "grid {gi}: ids");
+            for (fa, fb) in a.fields.iter().zip(&b.fields) {
+                assert_eq!((&fa.name, fa.location, &fa.values), (&fb.name, fb.location, &fb.values), "grid {gi}");
+                assert_eq!((fa.min, fa.max), (fb.min, fb.max), "grid {gi}");
+            }
+            assert_eq!(a.fields.len(), b.fields.len());
+            assert_eq!(kept.report.cells_in, hex.report.cells_in, "grid {gi}: cells in");
+        }
+    }
+
+    #[test]
+    fn a_grid_with_a_flat_cell_is_split_as_hexahedra() {
+        // Two x-planes at the same place: the first column of voxels has no volume.
+        let g = Grid {
+            extent: [0, 2, 0, 1, 0, 1],
+            positions: Positions::Rectilinear([vec![0.0, 0.0, 1.0], vec![0.0, 1.0], vec![0.0, 1.0]]),
+        };
+        let l = crate::io::raw::assemble(g.into_raw("flat.vtr", vec![], vec![]).unwrap()).unwrap();
+        assert!(matches!(l.mesh.tets, crate::mesh::Tets::List(_)));
+        assert_eq!((l.mesh.tets.len(), l.report.degenerate_dropped), (6, 6));
+        assert!((l.mesh.total_volume - 1.0).abs() < 1e-12);
     }
 }

@@ -969,6 +969,7 @@ fn read_unstructured(mut c: Cur, h: Header) -> Result<(Checked, String)> {
         measured,
         notes: Vec::new(),
         file: file.into(),
+        grid: None,
     };
     Ok((checked, fmt))
 }

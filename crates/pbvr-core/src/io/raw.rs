@@ -17,7 +17,7 @@
 
 use super::{LoadReport, Loaded};
 use crate::error::{Error, Result};
-use crate::mesh::{signed_volume, Aabb, Field, Location, Mesh, CELL_ID_FIELD};
+use crate::mesh::{signed_volume, Aabb, Field, GridTets, Location, Mesh, Tets, CELL_ID_FIELD};
 use rayon::prelude::*;
 use std::collections::BTreeMap;
 
@@ -52,6 +52,12 @@ pub struct RawMesh {
     pub notes: Vec<String>,
     /// File name for error messages.
     pub file: String,
+    /// A structured grid kept as one (its cells not listed: `connectivity`, `offsets` and
+    /// `types` are empty): each voxel becomes the six tetrahedra of a hexahedron, derived when
+    /// needed ([`crate::mesh::GridTets`]). `points` holds the positions of a curvilinear grid
+    /// (its `Positions::Points` left empty) and nothing otherwise: they are computed from the
+    /// grid's origin and spacing or coordinates.
+    pub grid: Option<super::grid::Grid>,
 }
 
 impl RawMesh {
@@ -372,6 +378,9 @@ pub(crate) struct Checked {
     pub notes: Vec<String>,
     /// File name for error messages.
     pub file: String,
+    /// Points per axis of a structured grid whose voxels are the cells (`conn`, `ends` and
+    /// `types` empty until [`build`] expands them).
+    pub grid: Option<[usize; 3]>,
 }
 
 /// Volumes of the tetrahedra `conn` holds (four indices each), in cell order, with their sums.
@@ -434,14 +443,16 @@ pub fn assemble(raw: RawMesh) -> Result<Loaded> {
 fn check(raw: RawMesh) -> Result<Checked> {
     let file = raw.file;
     let bad = |section: &str, msg: String| Error::parse(&file, section, msg);
-    let np = raw.points.len();
+    let computed = raw.grid.as_ref().filter(|_| raw.points.is_empty());
+    let np = computed.map_or(raw.points.len(), |g| g.n_points());
     if np > u32::MAX as usize {
         return Err(bad("Points", format!("{np} points exceed the 2^32 limit")));
     }
     // Coordinates: refuse NaN/Inf, convert, bound.
     let mut points = Vec::with_capacity(np);
     let mut bounds = Aabb::EMPTY;
-    for (i, &p) in raw.points.iter().enumerate() {
+    for i in 0..np {
+        let p = computed.map_or_else(|| raw.points[i], |g| g.point_at(i));
         let q = check_point(i, p).map_err(|m| bad("Points", m))?;
         bounds.include(q.map(|c| c as f64));
         points.push(q);
@@ -471,6 +482,7 @@ fn check(raw: RawMesh) -> Result<Checked> {
         measured: None,
         notes: raw.notes,
         file,
+        grid: raw.grid.map(|g| g.dims()),
     })
 }
 
@@ -558,7 +570,26 @@ fn measure_tets(ts: &[[u32; 4]], pts: &[[f32; 3]], b3: f64, vol: &mut [f32]) -> 
 pub(crate) const CHUNK: usize = 1 << 15;
 
 /// Splits, orients and measures checked arrays into a tetrahedral mesh and its load report.
-pub(crate) fn build(a: Checked) -> Result<Loaded> {
+pub(crate) fn build(mut a: Checked) -> Result<Loaded> {
+    if let Some(dims) = a.grid {
+        if let Some((g, total)) = grid_tets(&a.points, dims, degeneracy_bound(&a.bounds)) {
+            let voxels = g.len() / 6;
+            let cells = Cells {
+                tets: Tets::Grid(g),
+                volumes: Vec::new(),
+                source: Source::Voxels,
+                total,
+                inverted: 0,
+                degenerate: 0,
+                cells_in: BTreeMap::from([(cell_type_name(12), voxels)]),
+                skipped: 0,
+                ncells: voxels,
+            };
+            return finish(a.file, a.points, a.bounds, a.point_fields, a.cell_fields, &[], a.notes, cells);
+        }
+        // A degenerate tetrahedron: the grid as hexahedra, whose split drops it.
+        expand_grid(&mut a, dims)?;
+    }
     let file = a.file;
     let bad = |section: &str, msg: String| Error::parse(&file, section, msg);
     let np = a.points.len();
@@ -744,10 +775,137 @@ pub(crate) fn build(a: Checked) -> Result<Loaded> {
         (tets, volumes, total, inverted, degenerate) = (t, vol, tot, inv, deg);
         source = if identity { None } else { Some(src) };
     }
+    let source = source.map_or(Source::Identity, Source::List);
+    let cells =
+        Cells { tets: Tets::List(tets), volumes, source, total, inverted, degenerate, cells_in, skipped, ncells };
+    finish(file, a.points, a.bounds, a.point_fields, a.cell_fields, types, notes, cells)
+}
+
+/// The corner numbers (VTK's hexahedron order) of the six tetrahedra the split makes of every
+/// voxel of a structured grid: the split (cone from the smallest index, quads cut through
+/// theirs) depends only on the order of the corners' point indices, which is the same in every
+/// voxel of every grid (i fastest, then j, then k), so one voxel's split is all of them.
+pub(crate) fn hex_pattern() -> [[u8; 4]; 6] {
+    let ids = GridTets::corners([3, 3, 3], 0).map(|i| i as u32);
+    let mut out = Vec::with_capacity(6);
+    split(Kind::Hex, &ids, &[], &mut out);
+    std::array::from_fn(|k| out[k].map(|i| ids.iter().position(|&c| c == i).unwrap_or(0) as u8))
+}
+
+/// A grid's tetrahedra ([`hex_pattern`] of each voxel) measured: each oriented, and their total
+/// volume summed as [`build`] sums a split's (by chunks of [`CHUNK`] cells); `None` when one is
+/// degenerate (the grid is then expanded, and the split drops it as it drops any).
+fn grid_tets(pts: &[[f32; 3]], dims: [usize; 3], b3: f64) -> Option<(GridTets, f64)> {
+    let mut g = GridTets::new(dims, hex_pattern());
+    let voxels = g.len() / 6;
+    let parts: Vec<Option<(Vec<u64>, f64)>> = (0..voxels.div_ceil(CHUNK))
+        .into_par_iter()
+        .map(|ch| {
+            let (lo, hi) = (6 * ch * CHUNK, 6 * ((ch + 1) * CHUNK).min(voxels));
+            // (6 · CHUNK tetrahedra a chunk: a whole number of words.)
+            let mut words = vec![0u64; (hi - lo).div_ceil(64)];
+            let mut total = 0.0f64;
+            for t in lo..hi {
+                let v = measure(g.get(t), pts, b3)?;
+                if v < 0.0 {
+                    words[(t - lo) / 64] |= 1 << ((t - lo) % 64);
+                }
+                total += v.abs();
+            }
+            Some((words, total))
+        })
+        .collect();
+    let mut words = Vec::with_capacity(g.len().div_ceil(64));
+    let mut total = 0.0f64;
+    for p in parts {
+        let (w, t) = p?;
+        words.extend_from_slice(&w);
+        total += t;
+    }
+    g.orient(words);
+    Some((g, total))
+}
+
+/// Lists a grid's voxels as hexahedra (VTK's order), the cells [`build`] splits.
+fn expand_grid(a: &mut Checked, dims: [usize; 3]) -> Result<()> {
+    let n = super::grid::cells_of(dims);
+    if n > super::grid::MAX_GRID_CELLS {
+        return Err(Error::Refused(format!(
+            "{}: a {}x{}x{} grid with zero-volume tetrahedra is split as hexahedra, at most {} cells; it has {n}: \
+             crop or subsample it (ParaView's Extract Subset, vtkExtractVOI)",
+            a.file,
+            dims[0],
+            dims[1],
+            dims[2],
+            super::grid::MAX_GRID_CELLS
+        )));
+    }
+    let mut conn = Conn::zeroed(8 * n);
+    conn.as_mut_slice().par_chunks_mut(8).enumerate().for_each(|(c, v)| {
+        for (o, i) in v.iter_mut().zip(GridTets::corners(dims, c)) {
+            *o = i as u32;
+        }
+    });
+    (a.conn, a.ends, a.types, a.grid) = (conn, Ends::Stride(8), vec![12; n], None);
+    Ok(())
+}
+
+/// What a split (or a grid) made of a mesh's cells, for [`finish`].
+struct Cells {
+    tets: Tets,
+    /// Per listed tetrahedron (empty for a grid's).
+    volumes: Vec<f32>,
+    source: Source,
+    total: f64,
+    inverted: usize,
+    degenerate: usize,
+    cells_in: BTreeMap<String, usize>,
+    skipped: usize,
+    /// Cells of the file (what cell data has a tuple for).
+    ncells: usize,
+}
+
+/// The file's cell each tetrahedron came from.
+enum Source {
+    /// Tetrahedron t is cell t.
+    Identity,
+    /// One cell index per tetrahedron.
+    List(Vec<u32>),
+    /// A grid's: tetrahedron t is one of voxel t / 6's six.
+    Voxels,
+}
+
+impl Source {
+    /// The cell tetrahedron `t` came from.
+    fn of(&self, t: usize) -> usize {
+        match self {
+            Source::Identity => t,
+            Source::List(s) => s[t] as usize,
+            Source::Voxels => t / 6,
+        }
+    }
+}
+
+/// The mesh from its points and cells: the fields checked and spread to the tetrahedra, the
+/// report written.
+#[allow(clippy::too_many_arguments)]
+fn finish(
+    file: String,
+    points: Vec<[f32; 3]>,
+    bounds: Aabb,
+    point_fields: Vec<Field>,
+    cell_fields: Vec<RawField>,
+    types: &[u8],
+    mut notes: Vec<String>,
+    cells: Cells,
+) -> Result<Loaded> {
+    let Cells { tets, volumes, source, total, inverted, degenerate, cells_in, skipped, ncells } = cells;
+    let bad = |section: &str, msg: String| Error::parse(&file, section, msg);
+    let np = points.len();
     // Volumes are kept as f32: a tetrahedron of f32 coordinates can measure past f32's range
     // (its edges near 1e38), which no density could use.
     if let Some(t) = volumes.iter().position(|v| !v.is_finite()) {
-        let cell = source.as_ref().map_or(t, |s| s[t] as usize);
+        let cell = source.of(t);
         return Err(bad(
             "Cells",
             format!(
@@ -756,38 +914,44 @@ pub(crate) fn build(a: Checked) -> Result<Loaded> {
         ));
     }
     // Fields.
-    let mut fields = Vec::with_capacity(a.point_fields.len() + a.cell_fields.len());
-    for f in a.point_fields {
+    let mut fields = Vec::with_capacity(point_fields.len() + cell_fields.len());
+    for f in point_fields {
         check_len(&file, "PointData", &f.name, f.components, f.values.len(), np)?;
         fields.push(f);
     }
-    let identity: Vec<u32>;
-    let source: &[u32] = match &source {
-        Some(s) => s,
-        None => {
-            identity = if a.cell_fields.is_empty() { Vec::new() } else { (0..tets.len() as u32).collect() };
-            &identity
-        }
-    };
     // Global cell ids (`pbvr partition`'s pieces): the hash's cell word, not a field.
     let mut cell_ids = None;
-    for f in a.cell_fields.iter().filter(|f| f.name == CELL_ID_FIELD) {
+    for f in cell_fields.iter().filter(|f| f.name == CELL_ID_FIELD) {
         check_len(&file, "CellData", &f.name, f.components, f.values.len(), ncells)?;
+        let identity: Vec<u32>;
+        let source: &[u32] = match &source {
+            Source::List(s) => s,
+            Source::Identity => {
+                identity = (0..tets.len() as u32).collect();
+                &identity
+            }
+            Source::Voxels => {
+                return Err(bad("CellData", format!("'{CELL_ID_FIELD}' on a grid's cells: global ids need tetrahedra")))
+            }
+        };
         cell_ids = Some(global_ids(&file, f, source, &types_of(types, source))?);
         notes.push(format!("global cell ids from cell data '{CELL_ID_FIELD}'"));
     }
     // (A set: a file of many arrays made this test quadratic.)
     let point_names: std::collections::HashSet<String> = fields.iter().map(|p| p.name.clone()).collect();
-    for f in a.cell_fields.iter().filter(|f| f.name != CELL_ID_FIELD) {
+    for f in cell_fields.iter().filter(|f| f.name != CELL_ID_FIELD) {
         check_len(&file, "CellData", &f.name, f.components, f.values.len(), ncells)?;
         let c = f.components;
         let name = if point_names.contains(&f.name) { format!("{} (cell)", f.name) } else { f.name.clone() };
         // min/max/nonfinite over the original cells, as in the file; values per tetrahedron.
         let mut field = Field::from_f64(&name, Location::Cell, c, &f.values);
-        if source.len() != ncells || source.iter().enumerate().any(|(i, &s)| s as usize != i) {
-            field.values = source
-                .iter()
-                .flat_map(|&s| f.values[s as usize * c..(s as usize + 1) * c].iter().map(|&v| v as f32))
+        if !matches!(source, Source::Identity) {
+            field.values = (0..tets.len())
+                .into_par_iter()
+                .flat_map_iter(|t| {
+                    let s = source.of(t);
+                    f.values[s * c..(s + 1) * c].iter().map(|&v| v as f32)
+                })
                 .collect();
         }
         fields.push(field);
@@ -803,7 +967,7 @@ pub(crate) fn build(a: Checked) -> Result<Loaded> {
     if degenerate > 0 {
         notes.push(format!("{degenerate} zero-volume tetrahedra dropped"));
     }
-    let mesh = Mesh { points: a.points, tets, volumes, total_volume: total, bounds: a.bounds, fields, cell_ids };
+    let mesh = Mesh { points, tets, volumes, total_volume: total, bounds, fields, cell_ids };
     let report = LoadReport {
         cells_in,
         skipped_cells: skipped,
@@ -904,7 +1068,7 @@ mod tests {
         let shared = [1u32, 2, 5, 6];
         let faces = |range: std::ops::Range<usize>| {
             let mut fs = Vec::new();
-            for t in &l.mesh.tets[range] {
+            for t in &l.mesh.tets.to_vec()[range] {
                 let on: Vec<u32> = t.iter().copied().filter(|v| shared.contains(v)).collect();
                 if on.len() == 3 {
                     let mut f = on.clone();

@@ -632,6 +632,7 @@ fn read_piece(ctx: &Ctx, p: &Piece) -> Result<RawMesh> {
         cell_fields,
         notes: Vec::new(),
         file: file.into(),
+        grid: None,
     })
 }
 

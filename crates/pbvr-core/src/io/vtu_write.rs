@@ -89,9 +89,9 @@ pub fn write_vtu(path: &Path, mesh: &Mesh) -> Result<()> {
     xml.push_str("      </Points>\n      <Cells>\n");
     let n = mesh.tets.len();
     let (cty, conn): (&str, Vec<u8>) = if n * 4 < i32::MAX as usize {
-        ("Int32", mesh.tets.iter().flatten().flat_map(|&i| (i as i32).to_le_bytes()).collect())
+        ("Int32", mesh.tets.iter().flatten().flat_map(|i| (i as i32).to_le_bytes()).collect())
     } else {
-        ("Int64", mesh.tets.iter().flatten().flat_map(|&i| (i as i64).to_le_bytes()).collect())
+        ("Int64", mesh.tets.iter().flatten().flat_map(|i| (i as i64).to_le_bytes()).collect())
     };
     add(&mut xml, format!("        <DataArray type=\"{cty}\" Name=\"connectivity\""), conn);
     add(

@@ -39,7 +39,7 @@ fn le_u32(v: impl Iterator<Item = u32>) -> Vec<u8> {
 /// `mesh` (read from `cells_in` cells of a file, the count its scene defaults use) as a
 /// header and its buffers, in the order the header lists them.
 pub fn encode(mesh: &Mesh, cells_in: usize) -> (String, Vec<Vec<u8>>) {
-    let mut buffers = vec![le_f32(mesh.points.as_flattened()), le_u32(mesh.tets.iter().flatten().copied())];
+    let mut buffers = vec![le_f32(mesh.points.as_flattened()), le_u32(mesh.tets.iter().flatten())];
     if let Some(ids) = &mesh.cell_ids {
         buffers.push(le_u32(ids.iter().copied()));
     }
@@ -182,7 +182,7 @@ mod tests {
         assert_eq!(cells_in, 7);
         assert_eq!(d.points, m.points);
         assert_eq!(d.tets, m.tets);
-        assert_eq!(d.volumes, m.volumes);
+        assert_eq!(d.volumes(), m.volumes());
         assert_eq!(d.total_volume.to_bits(), m.total_volume.to_bits());
         for (a, b) in d.fields.iter().zip(&m.fields) {
             assert_eq!(

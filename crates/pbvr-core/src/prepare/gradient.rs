@@ -37,7 +37,7 @@ impl Gradients {
             NormalsKind::Smooth => {
                 let mut sum = vec![([0.0f64; 3], 0.0f64); mesh.points.len()];
                 for (t, (g, v)) in mesh.tets.iter().zip(&cells) {
-                    for &p in t {
+                    for p in t {
                         let s = &mut sum[p as usize];
                         for k in 0..3 {
                             s.0[k] += v * g[k];
@@ -56,7 +56,7 @@ impl Gradients {
     #[inline]
     pub fn at(&self, mesh: &Mesh, cell: usize) -> [[f32; 3]; 4] {
         match self {
-            Gradients::Point(g) => mesh.tets[cell].map(|i| g[i as usize]),
+            Gradients::Point(g) => mesh.tets.get(cell).map(|i| g[i as usize]),
             Gradients::Cell(g) => [g[cell]; 4],
         }
     }
@@ -122,7 +122,7 @@ fn cell_to_point(mesh: &Mesh, v: &[f32]) -> Vec<f32> {
         if !(c.is_finite()) {
             continue;
         }
-        for &i in t {
+        for i in t {
             sum[i as usize].0 += vol * c as f64;
             sum[i as usize].1 += vol;
         }

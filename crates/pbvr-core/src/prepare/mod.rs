@@ -150,7 +150,7 @@ impl<'a> Scalars<'a> {
     #[inline]
     pub fn at(&self, mesh: &Mesh, cell: usize) -> [f32; 4] {
         match self {
-            Scalars::Point(v) => mesh.tets[cell].map(|i| v[i as usize]),
+            Scalars::Point(v) => mesh.tets.get(cell).map(|i| v[i as usize]),
             Scalars::Cell(v) => [v[cell]; 4],
         }
     }
@@ -233,7 +233,7 @@ pub fn visible_volume_sum(mesh: &Mesh, scalars: Scalars, tf: &TransferFunction, 
             if tf.mean_opacity_in(lo, hi) < skip_threshold {
                 0.0
             } else {
-                mesh.volumes[c] as f64
+                mesh.volume(c) as f64
             }
         })
         .sum()
@@ -257,7 +257,7 @@ impl CacheKey {
     fn new(mesh: &Mesh, scalars: Scalars, tf: &TransferFunction, mode: Mode, particles: u64, skip: f64) -> CacheKey {
         let scalars = scalars.identity();
         CacheKey {
-            tets: (mesh.tets.as_ptr() as usize, mesh.tets.len()),
+            tets: mesh.tets.key(),
             scalars,
             opacity_points: tf.opacity_points.clone(),
             unit_distance: tf.unit_distance,
@@ -338,7 +338,7 @@ struct Projected {
 /// near plane.
 #[inline]
 fn project_cell(mesh: &Mesh, view: &View, c: usize) -> Option<Projected> {
-    let points = mesh.tets[c].map(|i| mesh.point(i));
+    let points = mesh.tets.get(c).map(|i| mesh.point(i));
     let h = clip::homogeneous(view, &points);
     let proj = h.map(|h| (h.x / h.w, h.y / h.w, h.z));
     let zmin = proj.iter().map(|q| q.2).fold(f64::INFINITY, f64::min);
@@ -459,25 +459,32 @@ fn concat(parts: Vec<Part>, mode: Mode, subpixels: f64, mut stats: PrepareStats)
     }
     let n: usize = parts_ok.iter().map(|p| p.cells.len()).sum();
     let ordered = parts_ok.iter().all(|p| p.zmin.len() == p.cells.len());
+    // Whole cells only, acceptance 1 everywhere (paper mode): those arrays stay empty.
+    let whole = parts_ok.iter().all(|p| p.pieces.is_empty());
+    let unit = parts_ok.iter().all(|p| p.accept.iter().all(|&a| a == 1.0));
     let mut all = Entries {
         cells: Vec::with_capacity(n),
-        piece: Vec::with_capacity(n),
+        piece: Vec::with_capacity(if whole { 0 } else { n }),
         expected: Vec::with_capacity(n),
-        accept: Vec::with_capacity(n),
+        accept: Vec::with_capacity(if unit { 0 } else { n }),
         ..Default::default()
     };
     let mut total = 0.0;
     for p in parts_ok {
         all.cells.extend_from_slice(&p.cells);
-        all.accept.extend_from_slice(&p.accept);
+        if !unit {
+            all.accept.extend_from_slice(&p.accept);
+        }
         // Σ expected in cell order, as one sequential sum (the same as before chunking).
         for &x in &p.expected {
             total += x;
         }
         all.expected.extend_from_slice(&p.expected);
-        let base = all.pieces.len() as u32;
-        all.piece.extend(p.piece.iter().map(|&k| if k == WHOLE { WHOLE } else { k + base }));
-        all.pieces.extend_from_slice(&p.pieces);
+        if !whole {
+            let base = all.pieces.len() as u32;
+            all.piece.extend(p.piece.iter().map(|&k| if k == WHOLE { WHOLE } else { k + base }));
+            all.pieces.extend_from_slice(&p.pieces);
+        }
         if ordered {
             all.zmin.extend_from_slice(&p.zmin);
             all.rects.extend_from_slice(&p.rects);
@@ -541,8 +548,11 @@ fn order_front_to_back(all: &mut Entries, total: f64, subpixels: f64) -> (Vec<us
         order[at[b as usize]] = i;
         at[b as usize] += 1;
     }
+    /// (An empty array — every piece whole, every acceptance 1 — stays empty.)
     fn permute<T: Copy + Send + Sync>(v: &mut Vec<T>, order: &[usize]) {
-        *v = order.par_iter().map(|&i| v[i]).collect();
+        if !v.is_empty() {
+            *v = order.par_iter().map(|&i| v[i]).collect();
+        }
     }
     permute(&mut all.cells, &order);
     permute(&mut all.piece, &order);
@@ -668,7 +678,7 @@ impl PlanCache {
                         for c in k * CELL_CHUNK..((k + 1) * CELL_CHUNK).min(n) {
                             let e = match interval(mesh, scalars, c) {
                                 Some((lo, hi)) if tf.mean_opacity_in(lo, hi) >= skip_threshold => {
-                                    mesh.volumes[c] as f64 * per_volume
+                                    mesh.volume(c) as f64 * per_volume
                                 }
                                 _ => 0.0,
                             };
@@ -677,8 +687,8 @@ impl PlanCache {
                                     return Err(too_many(c as u32, e));
                                 }
                                 out.stats.cells_sampled += 1;
-                                out.stats.volume_sampled += mesh.volumes[c] as f64;
-                                out.stats.volume_visible += mesh.volumes[c] as f64;
+                                out.stats.volume_sampled += mesh.volume(c) as f64;
+                                out.stats.volume_visible += mesh.volume(c) as f64;
                                 out.push(c as u32, None, e, 1.0, None, None);
                             } else {
                                 out.stats.cells_skipped += 1;
@@ -766,7 +776,7 @@ impl PlanCache {
             return Ok(true);
         }
         let per_volume = particles as f64 / self.v_grid;
-        let expected: Vec<f64> = plan.cells.par_iter().map(|&c| mesh.volumes[c as usize] as f64 * per_volume).collect();
+        let expected: Vec<f64> = plan.cells.par_iter().map(|&c| mesh.volume(c as usize) as f64 * per_volume).collect();
         if let Some(i) = expected.iter().position(|e| !fits_cell_stream(*e)) {
             return Err(too_many(plan.cells[i], expected[i]));
         }
@@ -831,9 +841,9 @@ impl PlanCache {
                         out.stats.cells_culled += 1;
                         continue;
                     };
-                    let volume = mesh.volumes[c as usize] as f64;
+                    let volume = mesh.volume(c as usize) as f64;
                     let (e, a) = match &self.base {
-                        Base::Paper(p) => (p.expected[i], p.accept[i]),
+                        Base::Paper(p) => (p.expected[i], p.accept_of(i)),
                         Base::Physical { tau, .. } => physical_bound(view, tau[i], volume, &proj, zmin, clipped),
                     };
                     if !(e > 0.0) {

@@ -104,7 +104,8 @@ pub struct Plan {
     pub mode: Mode,
     /// Per entry: the sampled tetrahedron (the cell of a piece).
     pub cells: Vec<u32>,
-    /// Per entry: [`WHOLE`] for a whole cell, else the index of its piece in `pieces`.
+    /// Per entry: [`WHOLE`] for a whole cell, else the index of its piece in `pieces`; empty
+    /// when every entry is whole. Read it with [`Plan::piece_of`].
     pub piece: Vec<u32>,
     /// Pieces of the cells split against the frustum (physical mode).
     pub pieces: Vec<Piece>,
@@ -122,7 +123,8 @@ pub struct Plan {
     /// Expected candidates per entry (before stochastic rounding).
     pub expected: Vec<f64>,
     /// Per entry: paper 1; physical orthographic 1/τ_max; perspective z_min²/(τ_max·g_max)
-    /// (the acceptance is then τ(s)·k, resp. τ(s)·k·(r/z)/z²).
+    /// (the acceptance is then τ(s)·k, resp. τ(s)·k·(r/z)/z²); empty when every entry's is 1
+    /// (paper mode). Read it with [`Plan::accept_of`].
     pub accept: Vec<f32>,
     /// What happened to the cells.
     pub stats: PrepareStats,
@@ -149,6 +151,18 @@ impl Plan {
             Some(w) => w[i],
             None => self.cells[i],
         }
+    }
+
+    /// Entry `i`'s piece index ([`WHOLE`] for a whole cell).
+    #[inline]
+    pub fn piece_of(&self, i: usize) -> u32 {
+        self.piece.get(i).copied().unwrap_or(WHOLE)
+    }
+
+    /// Entry `i`'s acceptance factor ([`Plan::accept`]).
+    #[inline]
+    pub fn accept_of(&self, i: usize) -> f32 {
+        self.accept.get(i).copied().unwrap_or(1.0)
     }
 
     /// Plans one frame. `particles` is p_max for paper mode (ignored in physical mode).
@@ -178,19 +192,16 @@ impl Plan {
     /// Prefix sum of the stochastically rounded counts for `ensemble`: `offsets[i]..offsets[i+1]`
     /// are the candidates of sampled cell `i` (one hash per cell decides the fractional part).
     pub fn offsets(&self, seed: u32, ensemble: u32) -> Vec<u64> {
-        let counts: Vec<u64> = (0..self.cells.len())
-            .into_par_iter()
-            .map(|i| {
-                let stream = self.stream(self.piece[i], ensemble);
-                cell_count(Expected::of(self.expected[i]), seed, self.word(i), stream) as u64
-            })
-            .collect();
-        let mut offsets = Vec::with_capacity(counts.len() + 1);
+        // The counts written in place, then summed in place (no second array).
+        let mut offsets = vec![0u64; self.cells.len() + 1];
+        offsets[1..].par_iter_mut().enumerate().for_each(|(i, o)| {
+            let stream = self.stream(self.piece_of(i), ensemble);
+            *o = cell_count(Expected::of(self.expected[i]), seed, self.word(i), stream) as u64;
+        });
         let mut acc = 0u64;
-        offsets.push(0);
-        for n in counts {
-            acc += n;
-            offsets.push(acc);
+        for o in &mut offsets[1..] {
+            acc += *o;
+            *o = acc;
         }
         offsets
     }

@@ -190,7 +190,7 @@ pub fn render_with(
         let origin = cam.position + n * (opts.near_cut * dvec.length());
         let keep: Vec<u32> = (0..mesh.tets.len() as u32)
             .into_par_iter()
-            .filter(|&t| mesh.tets[t as usize].iter().all(|&v| (DVec3::from(mesh.point(v)) - origin).dot(n) > 0.0))
+            .filter(|&t| mesh.tets.get(t as usize).iter().all(|&v| (DVec3::from(mesh.point(v)) - origin).dot(n) > 0.0))
             .collect();
         stats.near_cut_dropped = mesh.tets.len() - keep.len();
         Some(keep)
@@ -204,7 +204,7 @@ pub fn render_with(
         .boundary
         .iter()
         .map(|&f| {
-            let v = mesh.tets[(f >> 2) as usize];
+            let v = mesh.tets.get((f >> 2) as usize);
             FACES[(f & 3) as usize].map(|i| mesh.points[v[i] as usize])
         })
         .collect();
@@ -495,7 +495,7 @@ impl Tracer<'_> {
                 st.rays_hit += 1;
                 hit = true;
                 let t = c.tet as usize;
-                let v = self.mesh.tets[t];
+                let v = self.mesh.tets.get(t);
                 let at = |values: &[f32], cell: bool| -> f64 {
                     if cell {
                         values[t] as f64
@@ -545,7 +545,7 @@ impl Tracer<'_> {
         let floor = if matches!(self.start, Start::Behind) { f64::NEG_INFINITY } else { 0.0 };
         let (t, item) = self.bvh.first_hit(o.to_array(), d.to_array(), t_lo, &mut sc.stack, |item| {
             let f = self.topo.boundary[item as usize];
-            let v = self.mesh.tets[(f >> 2) as usize];
+            let v = self.mesh.tets.get((f >> 2) as usize);
             let [a, b, c] = FACES[(f & 3) as usize].map(|i| self.rel(v[i], o));
             let (wab, wbc, wca) = (side(d, a, b), side(d, b, c), side(d, c, a));
             // entering: the ray crosses the outward face against its normal
@@ -558,7 +558,7 @@ impl Tracer<'_> {
         })?;
         let f = self.topo.boundary[item as usize];
         let tet = (f >> 2) as usize;
-        let v = self.mesh.tets[tet];
+        let v = self.mesh.tets.get(tet);
         let vs = FACES[(f & 3) as usize].map(|i| v[i]);
         let [a, b, c] = vs.map(|i| self.rel(i, o));
         let (wab, wbc, wca) = (side(d, a, b), side(d, b, c), side(d, c, a));
@@ -601,7 +601,7 @@ impl Tracer<'_> {
                 st.step_cap_hits += 1;
                 return None;
             }
-            let v = self.mesh.tets[tet];
+            let v = self.mesh.tets.get(tet);
             let p = v.map(|i| self.rel(i, o));
             let mut e = [[0.0f64; 4]; 4];
             for i in 0..4 {

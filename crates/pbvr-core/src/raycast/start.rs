@@ -65,7 +65,7 @@ impl EyeStar {
             .into_par_iter()
             .filter(|&t| keep(t))
             .filter_map(|t| {
-                let p = mesh.tets[t].map(|v| DVec3::from(mesh.point(v)));
+                let p = mesh.tets.get(t).map(|v| DVec3::from(mesh.point(v)));
                 // Box test first: most cells are far from the eye.
                 let (lo, hi) = p.iter().fold((p[0], p[0]), |(lo, hi), &q| (lo.min(q), hi.max(q)));
                 let pad = (hi - lo).max_element() * ON_CELL;
@@ -146,7 +146,7 @@ mod tests {
             let d = DVec3::new(u(0) - 0.5, u(1) - 0.5, u(2) - 0.5).normalize();
             let (c, score) = star.pick(d).expect("an inner vertex is surrounded by cells");
             assert!(score > 0.0, "{d}: {score}");
-            let p = m.tets[c.tet as usize].map(|v| DVec3::from(m.point(v)));
+            let p = m.tets.get(c.tet as usize).map(|v| DVec3::from(m.point(v)));
             let (l, _) = barycentric(&p, DVec3::splat(2.0) + d * 1e-3).unwrap();
             assert!(l.iter().all(|&x| x >= -1e-9), "direction {d} picked cell {} which does not hold the ray", c.tet);
             picked.insert(c.tet);

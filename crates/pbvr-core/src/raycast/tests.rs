@@ -121,7 +121,7 @@ fn non_convex_mesh_rays_leave_and_reenter() {
     // U shape: 3 x 2 x 1 unit cubes with the middle top cube (1, 1, 0) removed
     let m = Block { dims: [3, 2, 1], lo: [0.0; 3], hi: [3.0, 2.0, 1.0] }.build(&["linear"]).unwrap();
     let cube = 1 + 3; // i + nx * j
-    let tets: Vec<[u32; 4]> = m.tets.iter().enumerate().filter(|(t, _)| t / 6 != cube).map(|(_, t)| *t).collect();
+    let tets: Vec<[u32; 4]> = m.tets.iter().enumerate().filter(|(t, _)| t / 6 != cube).map(|(_, t)| t).collect();
     let f = Field::from_f64("f", Location::Point, 1, &vec![0.5; m.points.len()]);
     let mesh = Mesh::new(m.points, tets, vec![f]).unwrap();
     let ortho = r#"{"position": [-4, 1.03, 0.47], "focal_point": [0, 1.03, 0.47], "view_up": [0, 0, 1], "parallel_scale": 1.3}"#;
@@ -159,8 +159,8 @@ fn non_convex_mesh_rays_leave_and_reenter() {
 /// scalar from barycentric coordinates, colour and extinction straight from the
 /// transfer function.
 fn brute_tet(mesh: &Mesh, sc: &Scene, o: DVec3, d: DVec3) -> [f64; 3] {
-    let v = mesh.tets[0].map(|i| DVec3::from(mesh.point(i)));
-    let vals = mesh.tets[0].map(|i| mesh.fields[0].values[i as usize] as f64);
+    let v = mesh.tets.get(0).map(|i| DVec3::from(mesh.point(i)));
+    let vals = mesh.tets.get(0).map(|i| mesh.fields[0].values[i as usize] as f64);
     let m = glam::DMat3::from_cols(v[1] - v[0], v[2] - v[0], v[3] - v[0]).inverse();
     let tf = &sc.transfer_function;
     let (n, t_max) = (400_000, 20.0);
@@ -305,7 +305,7 @@ fn camera_in_a_hole_sees_the_shell() {
         let (i, j, k) = (c % 4, (c / 4) % 4, c / 16);
         (1..3).contains(&i) && (1..3).contains(&j) && (1..3).contains(&k)
     };
-    let tets: Vec<[u32; 4]> = m.tets.iter().enumerate().filter(|(t, _)| !hollow(t / 6)).map(|(_, t)| *t).collect();
+    let tets: Vec<[u32; 4]> = m.tets.iter().enumerate().filter(|(t, _)| !hollow(t / 6)).map(|(_, t)| t).collect();
     assert_eq!(tets.len(), (64 - 8) * 6);
     let f = Field::from_f64("f", Location::Point, 1, &vec![0.5; m.points.len()]);
     let mesh = Mesh::new(m.points, tets, vec![f]).unwrap();

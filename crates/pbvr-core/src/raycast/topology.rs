@@ -2,6 +2,7 @@
 //! (tetrahedron, face) the neighbour across it, and the boundary faces (faces
 //! with no neighbour), found by sorting the faces' sorted vertex triples.
 
+use crate::mesh::Tets;
 use rayon::prelude::*;
 
 /// Local vertices of face `k` (the face opposite vertex `k`), ordered so that
@@ -26,7 +27,7 @@ pub struct Topology {
 impl Topology {
     /// Builds the adjacency of the tetrahedra `active` (indices into `tets`;
     /// all of them when `None`).
-    pub fn build(tets: &[[u32; 4]], active: Option<&[u32]>) -> Topology {
+    pub fn build(tets: &Tets, active: Option<&[u32]>) -> Topology {
         let mut faces: Vec<([u32; 3], u32)> = match active {
             Some(a) => a.par_iter().flat_map_iter(|&t| face_keys(tets, t)).collect(),
             None => (0..tets.len() as u32).into_par_iter().flat_map_iter(|t| face_keys(tets, t)).collect(),
@@ -58,8 +59,8 @@ impl Topology {
     }
 }
 
-fn face_keys(tets: &[[u32; 4]], t: u32) -> impl Iterator<Item = ([u32; 3], u32)> + '_ {
-    let v = tets[t as usize];
+fn face_keys(tets: &Tets, t: u32) -> impl Iterator<Item = ([u32; 3], u32)> + '_ {
+    let v = tets.get(t as usize);
     (0..4).map(move |k| {
         let f = FACES[k];
         let mut key = [v[f[0]], v[f[1]], v[f[2]]];

@@ -26,9 +26,14 @@ pub const BUDGET_PER_CELL: u64 = 64;
 /// Bytes of records a backend keeps whatever the mesh (so small meshes keep their particles).
 pub const BUDGET_BASE: u64 = 64 << 20;
 
-/// The most bytes of records a backend keeps for a mesh of `cells` tetrahedra.
-pub fn budget(cells: usize) -> u64 {
-    BUDGET_BASE + BUDGET_PER_CELL * cells as u64
+/// The most bytes of records a backend keeps for `mesh`: [`BUDGET_PER_CELL`] a listed
+/// tetrahedron, or the mesh's own bytes for a grid's (whose tetrahedra take no memory).
+pub fn budget(mesh: &crate::Mesh) -> u64 {
+    BUDGET_BASE
+        + match &mesh.tets {
+            crate::mesh::Tets::List(t) => BUDGET_PER_CELL * t.len() as u64,
+            crate::mesh::Tets::Grid(_) => mesh.memory_bytes() as u64,
+        }
 }
 
 /// Bytes per kept particle (weights and scalar).
@@ -98,7 +103,7 @@ impl Kept {
                         let scalar = Linear::<f32>::new(sampler.scalars.at(sampler.mesh, cell as usize));
                         let color = sampler.color_of(cell).map(Linear::<f32>::new);
                         let normal = sampler.normal_of(cell, |g| g);
-                        let (word, k) = (plan.word(i), plan.accept[i]);
+                        let (word, k) = (plan.word(i), plan.accept_of(i));
                         let before = part.bary.len();
                         for j in (at - offsets[i]) as u32..(cell_end - offsets[i]) as u32 {
                             if let Some((b, s)) = paper_accepted(sampler.seed, ensemble, word, &scalar, k, j, weight) {
@@ -179,7 +184,7 @@ impl Kept {
                 let mut at = start;
                 while at < end {
                     let run_end = self.starts[r + 1].min(end);
-                    let h = tets[self.cells[r] as usize].map(|v| vertices[v as usize]);
+                    let h = tets.get(self.cells[r] as usize).map(|v| vertices[v as usize]);
                     let position = Linear::<[f32; 4]>::new(h);
                     for p in at as usize..run_end as usize {
                         match place(&f, &position, self.bary[p]) {

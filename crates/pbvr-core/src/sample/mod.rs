@@ -151,10 +151,10 @@ impl Sampler<'_> {
     /// f32, which are also returned per vertex.
     fn geom(&self, plan: &Plan, i: usize, k: f32) -> (CellConsts, [[f32; 4]; 4]) {
         let cell = plan.cells[i];
-        let piece = plan.piece.get(i).copied().unwrap_or(WHOLE);
+        let piece = plan.piece_of(i);
         if piece == WHOLE {
             if let Some(vertices) = self.vertices {
-                let h = self.mesh.tets[cell as usize].map(|v| vertices[v as usize]);
+                let h = self.mesh.tets.get(cell as usize).map(|v| vertices[v as usize]);
                 let scalar = self.scalars.at(self.mesh, cell as usize);
                 let g = CellConsts {
                     cell: plan.word(i),
@@ -168,7 +168,7 @@ impl Sampler<'_> {
             }
         }
         let (points, scalar, color, normal) = if piece == WHOLE {
-            let t = self.mesh.tets[cell as usize];
+            let t = self.mesh.tets.get(cell as usize);
             let normal = self.normal_of(cell, |g| g);
             (t.map(|v| self.mesh.point(v)), self.scalars.at(self.mesh, cell as usize), self.color_of(cell), normal)
         } else {
@@ -533,9 +533,9 @@ impl Sampler<'_> {
                         continue;
                     }
                 }
-                let (g, h) = self.geom(plan, i, plan.accept[i]);
+                let (g, h) = self.geom(plan, i, plan.accept_of(i));
                 let n = (offsets[i + 1] - offsets[i]) as u32;
-                let piece = plan.piece.get(i).copied().unwrap_or(WHOLE);
+                let piece = plan.piece_of(i);
                 let e = plan.stream(piece, ensemble);
                 if kind != PAPER
                     && self.strata
@@ -740,7 +740,7 @@ mod tests {
             };
             let (g, _) = sampler.geom(&plan, 0, 1.0);
             let (gs, gh) = (g.scalar, g.position);
-            let v = mesh.tets[cell as usize].map(|i| mesh.point(i));
+            let v = mesh.tets.get(cell as usize).map(|i| mesh.point(i));
             for j in 0..50 {
                 let r = pbvr_kernels::hash::particle_words(1, cell, 0, j);
                 let b = fold(unit(r[0]), unit(r[1]), unit(r[2]));

@@ -197,9 +197,9 @@ struct Entry<'a> {
 impl Sampler<'_> {
     /// The root of plan entry `i`'s tree (its cell, or its frustum piece), drawing from `stream`.
     pub(super) fn root(&self, plan: &Plan, i: usize, stream: u32) -> Node {
-        let (points, weights, id) = match plan.piece.get(i).copied().unwrap_or(WHOLE) {
+        let (points, weights, id) = match plan.piece_of(i) {
             WHOLE => {
-                let t = self.mesh.tets[plan.cells[i] as usize];
+                let t = self.mesh.tets.get(plan.cells[i] as usize);
                 let identity = std::array::from_fn(|k| std::array::from_fn(|m| (k == m) as u32 as f64));
                 (t.map(|v| self.mesh.point(v)), identity, 1)
             }
@@ -230,7 +230,7 @@ impl Sampler<'_> {
         let entry = Entry {
             word: plan.word(i),
             cell: plan.cells[i],
-            k: plan.accept[i],
+            k: plan.accept_of(i),
             cell_scalar: self.scalars.at(self.mesh, plan.cells[i] as usize),
             cell_color: self.color_of(plan.cells[i]),
             ensemble,

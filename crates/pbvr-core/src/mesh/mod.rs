@@ -8,6 +8,10 @@
 //! depends on a render setting.
 
 use crate::error::{Error, Result};
+use rayon::prelude::*;
+
+mod tets;
+pub use tets::{GridTets, Tets};
 
 /// Where a field's values live.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
@@ -166,10 +170,12 @@ pub const CELL_ID_FIELD: &str = "pbvr_cell_id";
 pub struct Mesh {
     /// Point positions.
     pub points: Vec<[f32; 3]>,
-    /// Tetrahedra as point indices, each with positive signed volume.
-    pub tets: Vec<[u32; 4]>,
-    /// Volume of each tetrahedron (computed in f64, stored as f32).
-    pub volumes: Vec<f32>,
+    /// Tetrahedra as point indices, each with positive signed volume: a list, or derived from
+    /// a grid's extent.
+    pub tets: Tets,
+    /// Volume of each listed tetrahedron (computed in f64, stored as f32); empty for a grid's,
+    /// which [`Mesh::volume`] measures when asked. Read through [`Mesh::volume`].
+    pub(crate) volumes: Vec<f32>,
     /// Sum of the tetrahedra's volumes, accumulated in f64.
     pub total_volume: f64,
     /// Bounding box of the points.
@@ -187,7 +193,8 @@ impl Mesh {
     /// Builds a mesh from positively oriented, non-degenerate tetrahedra:
     /// checks indices and coordinates, computes volumes and bounds. Use the
     /// loaders (`io`) for raw file data, which also orient and drop cells.
-    pub fn new(points: Vec<[f32; 3]>, tets: Vec<[u32; 4]>, fields: Vec<Field>) -> Result<Mesh> {
+    pub fn new(points: Vec<[f32; 3]>, tets: impl Into<Vec<[u32; 4]>>, fields: Vec<Field>) -> Result<Mesh> {
+        let tets: Vec<[u32; 4]> = tets.into();
         let mut bounds = Aabb::EMPTY;
         for (i, p) in points.iter().enumerate() {
             if !p.iter().all(|c| c.is_finite()) {
@@ -229,7 +236,7 @@ impl Mesh {
                 )));
             }
         }
-        Ok(Mesh { points, tets, volumes, total_volume: total, bounds, fields, cell_ids: None })
+        Ok(Mesh { points, tets: Tets::List(tets), volumes, total_volume: total, bounds, fields, cell_ids: None })
     }
 
     /// Looks a field up by name. For a field `NAME` of several components,
@@ -285,8 +292,8 @@ impl Mesh {
         let mut acc = vec![0.0f64; self.points.len() * c];
         let mut w = vec![0.0f64; self.points.len()];
         for (t, tet) in self.tets.iter().enumerate() {
-            let vol = self.volumes[t] as f64;
-            for &p in tet {
+            let vol = self.volume(t) as f64;
+            for p in tet {
                 w[p as usize] += vol;
                 for k in 0..c {
                     acc[p as usize * c + k] += vol * field.values[t * c + k] as f64;
@@ -304,7 +311,7 @@ impl Mesh {
     /// Bytes held by the mesh (points, tetrahedra, volumes, fields).
     pub fn memory_bytes(&self) -> usize {
         self.points.len() * 12
-            + self.tets.len() * 16
+            + self.tets.memory_bytes()
             + self.volumes.len() * 4
             + self.fields.iter().map(|f| f.values.len() * 4 + f.name.len()).sum::<usize>()
     }
@@ -316,6 +323,27 @@ impl Mesh {
         match &self.cell_ids {
             Some(ids) => ids[c],
             None => c as u32,
+        }
+    }
+
+    /// Volume of tetrahedron `c` (computed in f64, rounded to f32): stored for a list, measured
+    /// from the points for a grid's (the same value either way).
+    #[inline]
+    pub fn volume(&self, c: usize) -> f32 {
+        match &self.tets {
+            Tets::List(_) => self.volumes[c],
+            Tets::Grid(g) => {
+                let t = g.get(c);
+                signed_volume(self.point(t[0]), self.point(t[1]), self.point(t[2]), self.point(t[3])) as f32
+            }
+        }
+    }
+
+    /// Every tetrahedron's volume ([`Mesh::volume`]) in order.
+    pub fn volumes(&self) -> Vec<f32> {
+        match &self.tets {
+            Tets::List(_) => self.volumes.clone(),
+            Tets::Grid(_) => (0..self.tets.len()).into_par_iter().map(|c| self.volume(c)).collect(),
         }
     }
 
