@@ -17,7 +17,7 @@ use crate::prepare::{Plan, Prepared};
 use crate::resolve::layers::resolve_layers_into;
 use crate::resolve::resolve_into;
 use crate::sample::kept::{self, Kept};
-use crate::sample::{project_vertices, BatchSink, SampleStats, Sampler, Sink};
+use crate::sample::{keeps_projected_vertices, project_vertices, BatchSink, SampleStats, Sampler, Sink};
 use crate::splat::binned::{Binner, BIN_CAPACITY};
 use crate::splat::layers::{LayerBuffer, SplatTarget};
 use crate::splat::tiles::{Coverage, Tiles};
@@ -98,7 +98,7 @@ impl Work<'_> {
         done: &(impl Fn(S) + Sync),
     ) -> SampleStats {
         match self {
-            Work::Kept(k) => k.draw(sampler, sampler.vertices.unwrap_or(&[]), make, done),
+            Work::Kept(k) => k.draw(sampler, make, done),
             Work::Generate { offsets, tiles } => {
                 let occ = tiles.map(|t| (t, coverage));
                 sampler.sample_culled(plan, offsets, ensemble, make, done, occ)
@@ -474,7 +474,8 @@ impl CpuBackend {
         // The mesh's points in this view, once for every ensemble of the frame.
         let mesh = frame.mesh;
         let key = (frame.view.m.to_cols_array().map(f64::to_bits), mesh.points.as_ptr() as usize, mesh.points.len());
-        if self.vertices_for != Some(key) {
+        let keep = keeps_projected_vertices(mesh);
+        if keep && self.vertices_for != Some(key) {
             project_vertices(mesh, &frame.view, &mut self.vertices);
             self.vertices_for = Some(key);
         }
@@ -487,7 +488,7 @@ impl CpuBackend {
             seed: frame.seed,
             hooks: Some(frame),
             strata: self.strata,
-            vertices: Some(&self.vertices),
+            vertices: keep.then_some(&self.vertices[..]),
             normals: frame.normals(),
         };
         let offsets: &[u64] = match (&owned, kept) {

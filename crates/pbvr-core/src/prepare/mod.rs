@@ -399,7 +399,8 @@ fn too_many(c: u32, e: f64) -> Error {
 const CELL_CHUNK: usize = 1 << 16;
 
 /// Per chunk of candidate cells: the entries it plans (in cell order), and their nearest depths
-/// when the plan is ordered.
+/// when the plan is ordered. `piece` and `accept` stay empty while every entry is whole with
+/// acceptance 1 ([`Entries::push_whole`]: paper mode's 12 bytes an entry).
 #[derive(Default)]
 struct Entries {
     cells: Vec<u32>,
@@ -413,6 +414,13 @@ struct Entries {
 }
 
 impl Entries {
+    /// A whole cell with acceptance 1 and no depth.
+    fn push_whole(&mut self, cell: u32, e: f64) {
+        debug_assert!(self.piece.is_empty() && self.accept.is_empty());
+        self.cells.push(cell);
+        self.expected.push(e);
+    }
+
     fn push(&mut self, cell: u32, piece: Option<Piece>, e: f64, a: f32, zmin: Option<f64>, rect: Option<ScreenRect>) {
         if let Some(r) = rect {
             self.rects.push(r);
@@ -459,9 +467,18 @@ fn concat(parts: Vec<Part>, mode: Mode, subpixels: f64, mut stats: PrepareStats)
     }
     let n: usize = parts_ok.iter().map(|p| p.cells.len()).sum();
     let ordered = parts_ok.iter().all(|p| p.zmin.len() == p.cells.len());
-    // Whole cells only, acceptance 1 everywhere (paper mode): those arrays stay empty.
+    // Whole cells only, acceptance 1 everywhere (paper mode): those arrays stay empty. (A part's
+    // are empty when its entries came from `push_whole`.)
     let whole = parts_ok.iter().all(|p| p.pieces.is_empty());
     let unit = parts_ok.iter().all(|p| p.accept.iter().all(|&a| a == 1.0));
+    for p in &mut parts_ok {
+        if !unit && p.accept.len() < p.cells.len() {
+            p.accept = vec![1.0; p.cells.len()];
+        }
+        if !whole && p.piece.len() < p.cells.len() {
+            p.piece = vec![WHOLE; p.cells.len()];
+        }
+    }
     let mut all = Entries {
         cells: Vec::with_capacity(n),
         piece: Vec::with_capacity(if whole { 0 } else { n }),
@@ -689,7 +706,7 @@ impl PlanCache {
                                 out.stats.cells_sampled += 1;
                                 out.stats.volume_sampled += mesh.volume(c) as f64;
                                 out.stats.volume_visible += mesh.volume(c) as f64;
-                                out.push(c as u32, None, e, 1.0, None, None);
+                                out.push_whole(c as u32, e);
                             } else {
                                 out.stats.cells_skipped += 1;
                             }

@@ -150,6 +150,26 @@ pub fn render_with_progress(
     render_with(mesh, scene, &Options::default(), progress)
 }
 
+/// Most tetrahedra of a grid the ray caster walks: it lists each one's neighbours ([`Topology`],
+/// about 80 bytes a tetrahedron while it is built), which a listed mesh's own 20 bytes a
+/// tetrahedron keep in proportion but a grid (whose tetrahedra take no memory) does not:
+/// 2²⁴ of them is about 1.3 GB.
+pub const MAX_GRID_TETRAHEDRA: usize = 1 << 24;
+
+/// Refuses a grid whose neighbour lists would not fit [`MAX_GRID_TETRAHEDRA`].
+fn check_topology_fits(mesh: &Mesh) -> Result<()> {
+    let n = mesh.tets.len();
+    if matches!(mesh.tets, crate::mesh::Tets::Grid(_)) && n > MAX_GRID_TETRAHEDRA {
+        return Err(Error::Refused(format!(
+            "the ray caster lists every tetrahedron's neighbours (about 80 bytes each, {:.1} GB for this grid's {n}); \
+             it takes grids of at most {MAX_GRID_TETRAHEDRA} tetrahedra for now: render this one with particles \
+             (--method particles), or crop or subsample it (ParaView's Extract Subset)",
+            n as f64 * 80.0 / 1e9
+        )));
+    }
+    Ok(())
+}
+
 /// As [`render_with_progress`], with explicit [`Options`].
 pub fn render_with(
     mesh: &Mesh,
@@ -178,6 +198,7 @@ pub fn render_with(
             )));
         }
     }
+    check_topology_fits(mesh)?;
     let cam = scene.camera;
     let mut stats = RaycastStats { width: cam.width, height: cam.height, ..Default::default() };
 

@@ -156,14 +156,13 @@ impl Kept {
 
     /// Places the kept particles in the sampler's view and hands the on-screen ones to sinks
     /// from `make` (one per chunk of about [`CHUNK`] particles, given to `done` at its end).
-    /// `vertices` are the mesh's points projected to homogeneous subpixel coordinates in this
-    /// view and rounded to f32 ([`super::project_vertices`]), as the sampler projects a cell.
+    /// Each cell's vertices are the mesh's points projected to homogeneous subpixel coordinates
+    /// in this view and rounded to f32 ([`Sampler::vertex`]), as the sampler projects a cell.
     /// The statistics are those of generating the candidates: as many candidates, the kept
     /// particles beyond the near plane accepted, the on-screen ones drawn.
     pub fn draw<S: Sink>(
         &self,
         sampler: &Sampler,
-        vertices: &[[f32; 4]],
         make: &(impl Fn() -> S + Sync),
         done: &(impl Fn(S) + Sync),
     ) -> SampleStats {
@@ -184,7 +183,7 @@ impl Kept {
                 let mut at = start;
                 while at < end {
                     let run_end = self.starts[r + 1].min(end);
-                    let h = tets.get(self.cells[r] as usize).map(|v| vertices[v as usize]);
+                    let h = tets.get(self.cells[r] as usize).map(|v| sampler.vertex(v));
                     let position = Linear::<[f32; 4]>::new(h);
                     for p in at as usize..run_end as usize {
                         match place(&f, &position, self.bary[p]) {

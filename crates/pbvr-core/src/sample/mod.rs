@@ -134,11 +134,21 @@ pub(crate) fn map3(g: [[f32; 3]; 4], f: impl Fn([f32; 4]) -> [f32; 4]) -> [[f32;
 /// point of the view instead of once per cell and ensemble (the same bits).
 pub fn project_vertices(mesh: &Mesh, view: &View, out: &mut Vec<[f32; 4]>) {
     out.clear();
-    out.par_extend(
-        mesh.points
-            .par_iter()
-            .map(|p| (view.m * DVec3::from(p.map(|c| c as f64)).extend(1.0)).to_array().map(|c| c as f32)),
-    );
+    out.par_extend(mesh.points.par_iter().map(|&p| project_point(view, p)));
+}
+
+/// One point projected as [`project_vertices`] projects each.
+#[inline]
+pub fn project_point(view: &View, p: [f32; 3]) -> [f32; 4] {
+    (view.m * DVec3::from(p.map(|c| c as f64)).extend(1.0)).to_array().map(|c| c as f32)
+}
+
+/// Whether a backend keeps the mesh's points projected per view ([`project_vertices`], 16 bytes
+/// a point): a list's points are a sixth of its tetrahedra, so the array saves a cell's four
+/// projections for 2.7 bytes a tetrahedron; a grid's tetrahedra take no memory, and the array
+/// would double its size.
+pub fn keeps_projected_vertices(mesh: &Mesh) -> bool {
+    !matches!(mesh.tets, crate::mesh::Tets::Grid(_))
 }
 
 const PAPER: u8 = 0;
@@ -146,6 +156,16 @@ const ORTHO: u8 = 1;
 const PERSP: u8 = 2;
 
 impl Sampler<'_> {
+    /// Point `v` in the view's homogeneous subpixel coordinates: read from
+    /// [`Sampler::vertices`], or projected now (the same bits).
+    #[inline]
+    pub(crate) fn vertex(&self, v: u32) -> [f32; 4] {
+        match self.vertices {
+            Some(vs) => vs[v as usize],
+            None => project_point(self.view, self.mesh.points[v as usize]),
+        }
+    }
+
     /// The per-candidate constants of plan entry `i` (a cell or a piece of one; acceptance factor
     /// `k`): its scalar and its homogeneous subpixel coordinates, projected in f64 and rounded to
     /// f32, which are also returned per vertex.
@@ -153,34 +173,22 @@ impl Sampler<'_> {
         let cell = plan.cells[i];
         let piece = plan.piece_of(i);
         if piece == WHOLE {
-            if let Some(vertices) = self.vertices {
-                let h = self.mesh.tets.get(cell as usize).map(|v| vertices[v as usize]);
-                let scalar = self.scalars.at(self.mesh, cell as usize);
-                let g = CellConsts {
-                    cell: plan.word(i),
-                    scalar: Linear::<f32>::new(scalar),
-                    position: Linear::<[f32; 4]>::new(h),
-                    k,
-                    color: self.color_of(cell).map(Linear::<f32>::new),
-                    normal: self.normal_of(cell, |g| g),
-                };
-                return (g, h);
-            }
+            let h = self.mesh.tets.get(cell as usize).map(|v| self.vertex(v));
+            let scalar = self.scalars.at(self.mesh, cell as usize);
+            let g = CellConsts {
+                cell: plan.word(i),
+                scalar: Linear::<f32>::new(scalar),
+                position: Linear::<[f32; 4]>::new(h),
+                k,
+                color: self.color_of(cell).map(Linear::<f32>::new),
+                normal: self.normal_of(cell, |g| g),
+            };
+            return (g, h);
         }
-        let (points, scalar, color, normal) = if piece == WHOLE {
-            let t = self.mesh.tets.get(cell as usize);
-            let normal = self.normal_of(cell, |g| g);
-            (t.map(|v| self.mesh.point(v)), self.scalars.at(self.mesh, cell as usize), self.color_of(cell), normal)
-        } else {
-            let p = &plan.pieces[piece as usize];
-            let normal = self.normal_of(cell, |g| map3(g, |v| p.scalars(v)));
-            (
-                p.points,
-                p.scalars(self.scalars.at(self.mesh, cell as usize)),
-                self.color_of(cell).map(|c| p.scalars(c)),
-                normal,
-            )
-        };
+        let p = &plan.pieces[piece as usize];
+        let normal = self.normal_of(cell, |g| map3(g, |v| p.scalars(v)));
+        let (points, scalar, color) =
+            (p.points, p.scalars(self.scalars.at(self.mesh, cell as usize)), self.color_of(cell).map(|c| p.scalars(c)));
         // The hash's cell word: the global cell id when the mesh carries one (MPI pieces).
         self.consts(plan.word(i), &points, scalar, color, normal, k)
     }
