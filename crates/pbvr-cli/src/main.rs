@@ -92,6 +92,20 @@ fn quiet_on_closed_pipe() {
     }
 }
 
+/// Gives freed large arrays back to the system: glibc's malloc raises its mmap threshold each
+/// time a large block is freed (up to 32 MiB), so the buffers of a big load (a grid's f64
+/// arrays, the reader's blocks) end up in the heap and stay resident after they are freed —
+/// about 500 MB of a 190 M-tetrahedron scan's 2 GB peak (BENCHMARKS.md). A fixed threshold of
+/// 128 KiB keeps every array above it in its own mapping, returned when it is freed (measured:
+/// no slower).
+fn return_freed_arrays() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: called first in main, before any thread or allocation that could race it.
+    unsafe {
+        libc::mallopt(libc::M_MMAP_THRESHOLD, 128 * 1024);
+    }
+}
+
 /// One line for an error and its causes, leaving out a cause whose text the
 /// line already holds (an OS message wrapped with its path would print twice).
 fn one_line(e: &anyhow::Error) -> String {
@@ -107,6 +121,7 @@ fn one_line(e: &anyhow::Error) -> String {
 }
 
 fn main() {
+    return_freed_arrays();
     quiet_on_closed_pipe();
     let cli = Cli::parse();
     let result = match cli.command {

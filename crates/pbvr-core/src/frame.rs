@@ -129,7 +129,8 @@ pub struct Frame<B: Backend = CpuBackend> {
     /// Paper mode: draw every view from the cached view-independent plan (no per-view cell work;
     /// off-screen cells are sampled too and their particles dropped at the splat, so the
     /// picture is the same bit for bit, and `cells_culled` is 0). Off (cull per view) by default;
-    /// the bench and the viewer turn it on.
+    /// the bench and the viewer turn it on. A grid's frames always do: its per-view plan would
+    /// take 48 bytes a visible tetrahedron, which its mesh does not (`crate::mesh::GridTets`).
     pub reuse_paper_plan: bool,
     /// The scene of the last frame drawn (for [`Frame::recolor_into`]).
     last: Option<Scene>,
@@ -467,7 +468,8 @@ impl<B: Backend> Frame<B> {
             _ => None,
         };
         // The view's plan on the host, unless the backend plans views itself.
-        let plan = match (self.backend.plans_views(), cache.paper_plan(), self.reuse_paper_plan) {
+        let reuse = self.reuse_paper_plan || matches!(mesh.tets, crate::mesh::Tets::Grid(_));
+        let plan = match (self.backend.plans_views(), cache.paper_plan(), reuse) {
             (true, _, _) => None,
             (false, Some(plan), true) => Some(Cow::Borrowed(plan)),
             (false, _, _) => Some(Cow::Owned(cache.plan(mesh, &view)?)),
