@@ -1,10 +1,13 @@
 //! The tetrahedral mesh model every stage consumes: points (f32), tetrahedra
-//! (4 × u32, positively oriented), named fields, bounds and per-cell volumes.
+//! (4 × u32, positively oriented: listed, or derived from a grid's extent, [`Tets`]),
+//! named fields, bounds and per-cell volumes.
 //!
-//! Memory per tetrahedron: 16 B connectivity + 4 B volume (f32, computed in
+//! Memory per listed tetrahedron: 16 B connectivity + 4 B volume (f32, computed in
 //! f64) = 20 B, plus per point 12 B position + 4 B per field component; a
 //! tetrahedral mesh has about 6 tetrahedra per point, so a 1 M-cell mesh with
-//! one scalar field takes about 20 + 16/6 ≈ 23 B/cell (≈ 23 MB). Nothing here
+//! one scalar field takes about 20 + 16/6 ≈ 23 B/cell (≈ 23 MB). A grid's
+//! tetrahedra take at most 1 bit each (their volumes are measured when asked),
+//! so a grid costs its points and fields: 16 B a point with one scalar. Nothing here
 //! depends on a render setting.
 
 use crate::error::{Error, Result};
