@@ -468,7 +468,7 @@ impl<B: Backend> Frame<B> {
             _ => None,
         };
         // The view's plan on the host, unless the backend plans views itself.
-        let reuse = self.reuse_paper_plan || matches!(mesh.tets, crate::mesh::Tets::Grid(_));
+        let reuse = self.reuse_paper_plan || !mesh.tets.is_listed();
         let plan = match (self.backend.plans_views(), cache.paper_plan(), reuse) {
             (true, _, _) => None,
             (false, Some(plan), true) => Some(Cow::Borrowed(plan)),

@@ -61,14 +61,19 @@ pub struct Resident {
 
 /// The largest storage binding a whole-mesh array may take, or the error naming it.
 fn fits(gpu: &Gpu, what: String, needed: u64) -> Result<()> {
-    let limit = gpu.binding_limit();
-    if needed > limit {
+    fits_limit(what, needed, "max_storage_buffer_binding_size", gpu.binding_limit())
+}
+
+/// `needed` bytes of a whole-mesh array within the device limit `limit` of `available` bytes,
+/// or the error naming both.
+fn fits_limit(what: String, needed: u64, limit: &'static str, available: u64) -> Result<()> {
+    if needed > available {
         return Err(GpuError::TooLarge {
             what,
             needed: bytes(needed),
-            limit: "max_storage_buffer_binding_size",
-            available: bytes(limit),
-            factor: needed as f64 / limit as f64,
+            limit,
+            available: bytes(available),
+            factor: needed as f64 / available as f64,
             advice: "use --backend cpu for this mesh",
         });
     }
@@ -93,16 +98,7 @@ impl Resident {
             fits(gpu, format!("the mesh's {np} points"), np * 16)?;
             // (Bound in pieces, so the buffer's own size is the limit; checked before a grid's
             // tetrahedra are listed.)
-            if nc * 16 > gpu.caps.max_buffer {
-                return Err(GpuError::TooLarge {
-                    what: format!("the mesh's {nc} tetrahedra"),
-                    needed: bytes(nc * 16),
-                    limit: "max_buffer_size",
-                    available: bytes(gpu.caps.max_buffer),
-                    factor: (nc * 16) as f64 / gpu.caps.max_buffer as f64,
-                    advice: "use --backend cpu for this mesh",
-                });
-            }
+            fits_limit(format!("the mesh's {nc} tetrahedra"), nc * 16, "max_buffer_size", gpu.caps.max_buffer)?;
             let b = &mesh.bounds;
             self.centre = std::array::from_fn(|k| 0.5 * (b.min[k] + b.max[k]));
             let c = self.centre;

@@ -174,14 +174,11 @@ impl Grid {
             cell_ghost.as_ref().is_some_and(|g| g[c] & GHOST_CELL_SKIP != 0)
                 || point_ghost.as_ref().is_some_and(|g| v.iter().any(|&q| g[q] & GHOST_POINT_HIDDEN != 0))
         };
-        let hidden = if cell_ghost.is_some() || point_ghost.is_some() {
-            (0..n).filter(|&c| skip(c, &GridTets::corners(dims, c))).count()
-        } else {
-            0
-        };
+        let any_hidden =
+            (cell_ghost.is_some() || point_ghost.is_some()) && (0..n).any(|c| skip(c, &GridTets::corners(dims, c)));
         let keep = |f: Vec<RawField>| f.into_iter().filter(|f| f.name != GHOST_ARRAY).collect();
         let ids = cell_fields.iter().any(|f| f.name == CELL_ID_FIELD);
-        if hidden == 0 && !ids {
+        if !any_hidden && !ids {
             let (points, positions) = match self.positions {
                 Positions::Points(p) => (p, Positions::Points(Vec::new())),
                 other => (Vec::new(), other),
@@ -207,9 +204,11 @@ impl Grid {
         let mut connectivity = Vec::with_capacity(8 * n);
         let mut offsets = Vec::with_capacity(n);
         let mut types = Vec::with_capacity(n);
+        let mut hidden = 0usize;
         for c in 0..n {
             let v = GridTets::corners(dims, c);
             if skip(c, &v) {
+                hidden += 1;
                 types.push(0);
             } else {
                 connectivity.extend(v.iter().map(|&q| q as i64));
@@ -428,7 +427,7 @@ mod tests {
             },
             // Uneven spacing, one axis decreasing.
             Positions::Rectilinear([vec![0.0, 0.1, 0.5, 0.6, 2.0], vec![3.0, 2.0, 1.5, 0.0], vec![0.0, 0.2, 1.0]]),
-            // A bent block, its cells turned in places.
+            // A bent block (curvilinear).
             Positions::Points((0..nx * ny * nz).map(|n| bend(n % nx, (n / nx) % ny, n / (nx * ny))).collect()),
         ];
         for (gi, positions) in grids.into_iter().enumerate() {

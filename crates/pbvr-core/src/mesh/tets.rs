@@ -190,6 +190,13 @@ impl Tets {
         (0..self.len()).into_par_iter().map(move |t| self.get(t))
     }
 
+    /// Whether the tetrahedra are held (16 bytes each) rather than derived from a grid's extent:
+    /// what decides whether an array per tetrahedron or per point costs about what the mesh
+    /// does (a list) or many times it (a grid, whose tetrahedra take no memory).
+    pub fn is_listed(&self) -> bool {
+        matches!(self, Tets::List(_))
+    }
+
     /// The stored list, when there is one.
     pub fn as_slice(&self) -> Option<&[[u32; 4]]> {
         match self {
@@ -224,12 +231,6 @@ impl Tets {
     }
 }
 
-impl From<Vec<[u32; 4]>> for Tets {
-    fn from(v: Vec<[u32; 4]>) -> Tets {
-        Tets::List(v)
-    }
-}
-
 impl From<Tets> for Vec<[u32; 4]> {
     fn from(t: Tets) -> Vec<[u32; 4]> {
         match t {
@@ -254,12 +255,6 @@ impl PartialEq for Tets {
             (Tets::List(a), Tets::List(b)) => a == b,
             _ => self.len() == other.len() && self.par_iter().zip(other.par_iter()).all(|(a, b)| a == b),
         }
-    }
-}
-
-impl PartialEq<Vec<[u32; 4]>> for Tets {
-    fn eq(&self, other: &Vec<[u32; 4]>) -> bool {
-        self.len() == other.len() && self.iter().zip(other).all(|(a, b)| a == *b)
     }
 }
 

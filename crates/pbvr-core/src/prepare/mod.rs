@@ -468,17 +468,11 @@ fn concat(parts: Vec<Part>, mode: Mode, subpixels: f64, mut stats: PrepareStats)
     let n: usize = parts_ok.iter().map(|p| p.cells.len()).sum();
     let ordered = parts_ok.iter().all(|p| p.zmin.len() == p.cells.len());
     // Whole cells only, acceptance 1 everywhere (paper mode): those arrays stay empty. (A part's
-    // are empty when its entries came from `push_whole`.)
+    // are empty when its entries came from `push_whole`, and then every part's are: one plan
+    // builds all its parts one way.)
     let whole = parts_ok.iter().all(|p| p.pieces.is_empty());
     let unit = parts_ok.iter().all(|p| p.accept.iter().all(|&a| a == 1.0));
-    for p in &mut parts_ok {
-        if !unit && p.accept.len() < p.cells.len() {
-            p.accept = vec![1.0; p.cells.len()];
-        }
-        if !whole && p.piece.len() < p.cells.len() {
-            p.piece = vec![WHOLE; p.cells.len()];
-        }
-    }
+    debug_assert!(unit || parts_ok.iter().all(|p| p.accept.len() == p.cells.len()));
     let mut all = Entries {
         cells: Vec::with_capacity(n),
         piece: Vec::with_capacity(if whole { 0 } else { n }),

@@ -159,7 +159,7 @@ pub const MAX_GRID_TETRAHEDRA: usize = 1 << 24;
 /// Refuses a grid whose neighbour lists would not fit [`MAX_GRID_TETRAHEDRA`].
 fn check_topology_fits(mesh: &Mesh) -> Result<()> {
     let n = mesh.tets.len();
-    if matches!(mesh.tets, crate::mesh::Tets::Grid(_)) && n > MAX_GRID_TETRAHEDRA {
+    if !mesh.tets.is_listed() && n > MAX_GRID_TETRAHEDRA {
         return Err(Error::Refused(format!(
             "the ray caster lists every tetrahedron's neighbours (about 80 bytes each, {:.1} GB for this grid's {n}); \
              it takes grids of at most {MAX_GRID_TETRAHEDRA} tetrahedra for now: render this one with particles \

@@ -30,9 +30,9 @@ pub const BUDGET_BASE: u64 = 64 << 20;
 /// tetrahedron, or the mesh's own bytes for a grid's (whose tetrahedra take no memory).
 pub fn budget(mesh: &crate::Mesh) -> u64 {
     BUDGET_BASE
-        + match &mesh.tets {
-            crate::mesh::Tets::List(t) => BUDGET_PER_CELL * t.len() as u64,
-            crate::mesh::Tets::Grid(_) => mesh.memory_bytes() as u64,
+        + match mesh.tets.is_listed() {
+            true => BUDGET_PER_CELL * mesh.tets.len() as u64,
+            false => mesh.memory_bytes() as u64,
         }
 }
 

@@ -148,7 +148,7 @@ pub fn project_point(view: &View, p: [f32; 3]) -> [f32; 4] {
 /// projections for 2.7 bytes a tetrahedron; a grid's tetrahedra take no memory, and the array
 /// would double its size.
 pub fn keeps_projected_vertices(mesh: &Mesh) -> bool {
-    !matches!(mesh.tets, crate::mesh::Tets::Grid(_))
+    mesh.tets.is_listed()
 }
 
 const PAPER: u8 = 0;
